@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motion4d.io import read_image
+from motion4d.io import fit_size, read_image, resize_images
 from motion4d.segment.mask_metrics import (
     boundary_f_measure,
     evaluate_masks,
@@ -38,6 +38,10 @@ from motion4d.segment.video import VIDEO_METHODS, segment_video
 from motion4d.synth import Layer, make_layered_sequence
 
 REPO = Path(__file__).resolve().parents[1]
+
+# Rows that run a registered method with options: the default's own start
+# (its k-means layers, merged and grouped, before the MRF).
+VARIANTS = {"graphcut-start": ("graphcut", {"refine": False})}
 
 
 def synthetic_suite(height: int, width: int, num_frames: int) -> dict[str, tuple]:
@@ -148,33 +152,22 @@ def video_flows(frames, flow_method):
 
 def run_method(method, frames, flows, flow_seconds, num_layers):
     """Segment with precomputed flows; seconds per frame include the flow when it is used."""
-    uses_flow = VIDEO_METHODS[method].needs_flow
+    name, options = VARIANTS.get(method, (method, {}))
+    uses_flow = VIDEO_METHODS[name].needs_flow
     res = segment_video(
-        frames, method=method, num_layers=num_layers, flows=flows if uses_flow else None
+        frames,
+        method=name,
+        num_layers=num_layers,
+        flows=flows if uses_flow else None,
+        **options,
     )
     total = res.seconds + (flow_seconds if uses_flow else 0.0)
     return res, total / len(frames)
 
 
 def resize_frames(frames, max_side):
-    import cv2
-
     h, w = frames[0].shape[:2]
-    if max(h, w) <= max_side:
-        return list(frames)
-    s = max_side / max(h, w)
-    size = (round(w * s), round(h * s))
-    return [cv2.resize(f, size, interpolation=cv2.INTER_AREA) for f in frames]
-
-
-def upsample_labels(labels, shape):
-    import cv2
-
-    if labels.shape[1:] == tuple(shape):
-        return labels
-    return np.stack(
-        [cv2.resize(x, (shape[1], shape[0]), interpolation=cv2.INTER_NEAREST) for x in labels]
-    )
+    return list(resize_images(np.stack(frames), fit_size(h, w, max_side)))
 
 
 def table(title: str, header: list[str], rows: list[list[str]]) -> None:
@@ -188,7 +181,7 @@ def table(title: str, header: list[str], rows: list[list[str]]) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=REPO / ".." / "shared" / "data")
-    parser.add_argument("--methods", default=",".join(VIDEO_METHODS))
+    parser.add_argument("--methods", default=",".join([*VIDEO_METHODS, *VARIANTS]))
     parser.add_argument("--flow-method", default=None, help="flow method (registry default)")
     parser.add_argument("--frames", type=int, default=None, help="DAVIS frames per sequence")
     parser.add_argument("--synthetic-frames", type=int, default=6)
@@ -200,8 +193,9 @@ def main() -> None:
     args = parser.parse_args()
     methods = [m for m in args.methods.split(",") if m]
     for m in methods:
-        if m not in VIDEO_METHODS:
-            parser.error(f"unknown method {m!r}; choose from {', '.join(VIDEO_METHODS)}")
+        if m not in VIDEO_METHODS and m not in VARIANTS:
+            known = ", ".join([*VIDEO_METHODS, *VARIANTS])
+            parser.error(f"unknown method {m!r}; choose from {known}")
     h, w = (int(v) for v in args.size.split("x"))
     flow_name = args.flow_method or "registry default"
     print(f"flow: {flow_name}; date {time.strftime('%Y-%m-%d')}")
@@ -259,7 +253,7 @@ def main() -> None:
             js_all, fs_all, secs = [], [], []
             for name, (frames, masks) in real.items():
                 res, spf = run_method(m, small[name], *real_flows[name], 2)
-                fg = foreground_mask(upsample_labels(res.labels, masks.shape[1:]))
+                fg = foreground_mask(resize_images(res.labels, masks.shape[1:], nearest=True))
                 inner = range(1, len(frames) - 1) if len(frames) > 2 else range(len(frames))
                 js = [iou(masks[t], fg[t]) for t in inner]
                 fs = [boundary_f_measure(masks[t], fg[t]) for t in inner]
@@ -282,12 +276,22 @@ def main() -> None:
             )
 
     if args.timing:
-        seq = make_layered_sequence(height=480, width=640, num_frames=3, rng=5)
+        # a short clip carries the one-off costs (layer count, merging, imports)
+        # over few frames; a longer one shows the cost per frame of a video
         rows = []
-        for flow in [args.flow_method, "fast"]:
-            res = segment_video(seq.frames, flow_method=flow)
-            rows.append([flow or "registry default", f"{res.seconds / 3:.2f}"])
-        table("Default method on 640x480 frames", ["flow", "s/frame"], rows)
+        for num_frames in (3, 10):
+            seq = make_layered_sequence(height=480, width=640, num_frames=num_frames, rng=5)
+            for flow in [args.flow_method, "fast"]:
+                row = [str(num_frames), flow or "registry default"]
+                for k in (None, 2):
+                    res = segment_video(seq.frames, flow_method=flow, num_layers=k)
+                    row.append(f"{res.seconds / num_frames:.2f}")
+                rows.append(row)
+        table(
+            "Default method on 640x480 synthetic frames (flow included): s/frame",
+            ["frames", "flow", "layers estimated", "2 layers given"],
+            rows,
+        )
 
 
 if __name__ == "__main__":

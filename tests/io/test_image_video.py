@@ -3,7 +3,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from motion4d.io import VideoReader, VideoWriter, read_frames, read_image, write_image
+from motion4d.io import (
+    VideoReader,
+    VideoWriter,
+    fit_size,
+    read_frames,
+    read_image,
+    resize_images,
+    write_image,
+)
 
 
 def test_image_round_trip_png(tmp_path):
@@ -110,3 +118,24 @@ def test_image_and_kitti_readers_reject_random_bytes(tmp_path_factory, data):
         except ValueError:
             continue
         assert out.ndim in (2, 3)
+
+
+def test_fit_size_keeps_aspect_and_small_sizes():
+    assert fit_size(480, 854, 640) == (360, 640)
+    assert fit_size(100, 50, 640) == (100, 50)
+    assert fit_size(480, 854, None) == (480, 854)
+
+
+def test_resize_images_area_and_nearest():
+    img = np.zeros((2, 4, 6, 3), np.float32)
+    img[:, :, :3] = 1.0
+    out = resize_images(img, (2, 3))
+    assert out.shape == (2, 2, 3, 3)
+    np.testing.assert_allclose(out[0, :, 0], 1.0)
+    np.testing.assert_allclose(out[0, :, 2], 0.0)
+    labels = np.arange(24, dtype=np.int32).reshape(1, 4, 6)
+    up = resize_images(labels, (8, 12), nearest=True)
+    assert set(np.unique(up)) == set(range(24))
+    assert resize_images(labels, (4, 6)) is labels
+    with pytest.raises(ValueError, match="images must have shape"):
+        resize_images(np.zeros((4, 6)), (2, 3))

@@ -30,6 +30,9 @@ def test_two_labels_reach_the_global_optimum(seed):
     res = alpha_expansion(cost, pw, smoothness=1.0)
     assert res.energy == pytest.approx(_brute_force(cost, pw, 1.0))
     assert res.energy == pytest.approx(potts_energy(cost, res.labels, pw, smoothness=1.0))
+    # one max-flow, from any start
+    start = alpha_expansion(cost, pw, smoothness=1.0, labels=np.ones((3, 4), int))
+    assert start.num_cycles == 1 and start.energy == pytest.approx(res.energy)
 
 
 def test_three_labels_within_factor_two_and_monotone():

@@ -4,8 +4,13 @@ import numpy as np
 import pytest
 
 from motion4d.segment.mask_metrics import evaluate_masks, foreground_mask, iou
-from motion4d.segment.video import VIDEO_METHODS, backward_flow_from_forward, segment_video
-from motion4d.synth import make_layered_sequence
+from motion4d.segment.video import (
+    VIDEO_METHODS,
+    _merge_similar_layers,
+    backward_flow_from_forward,
+    segment_video,
+)
+from motion4d.synth import Layer, make_layered_sequence
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "segmentation"
 
@@ -37,6 +42,37 @@ def test_graph_cut_beats_its_initialisation(seq):
         evaluate_masks(seq.masks, gc.labels).mean_iou
         > evaluate_masks(seq.masks, layers.labels).mean_iou
     )
+
+
+def test_merge_joins_pieces_of_one_motion_only():
+    h, w = 60, 80
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    flow = np.stack([1.0 + 0.02 * xs, -0.5 + 0.01 * ys], axis=-1)  # one affine motion
+    flow[20:40, 30:60] = (3.0, 1.0)  # a second motion
+    labels = np.where(xs < 25, 0, np.where(ys < 30, 1, 2)).astype(np.int32)
+    labels[20:40, 30:60] = 3
+    video = np.stack([labels, labels])
+    merged = _merge_similar_layers(video, np.stack([flow, flow]))
+    # pieces 0, 1, 2 of the affine field become one layer; the other motion stays apart
+    assert len(np.unique(merged[0][labels != 3])) == 1
+    assert np.all(merged[0][labels == 3] == merged[0][20, 30])
+    assert merged[0][20, 30] != merged[0][0, 0]
+
+
+def test_background_with_parallax_stays_background():
+    # the background is two surfaces moving differently (a far wall and a near
+    # floor, as under a panning camera); the one object moves on its own. With
+    # two layers asked, both surfaces must end up in the background.
+    h, w = 90, 120
+    layers = [
+        Layer("full", (w / 2, h / 2), (1, 1), velocity=(-3.0, 0.0), texture_seed=1),
+        Layer("rectangle", (w / 2, 0.8 * h), (w, 0.2 * h), velocity=(-1.5, 0.0), texture_seed=2),
+        Layer("ellipse", (0.5 * w, 0.4 * h), (14, 10), velocity=(1.0, 0.5), texture_seed=3),
+    ]
+    seq = make_layered_sequence(height=h, width=w, num_frames=4, layers=layers, rng=0)
+    res = segment_video(seq.frames, flows=seq.flows, num_layers=2)
+    fg = foreground_mask(res.labels)
+    assert np.mean([iou(m == 2, f) for m, f in zip(seq.masks, fg, strict=True)]) > 0.85
 
 
 @pytest.mark.parametrize("method", ["kmeans", "naive", "dominant", "layers-homography"])
@@ -86,6 +122,8 @@ def test_bad_input(seq):
         segment_video(seq.frames, flows=seq.flows[:, :10])
     with pytest.raises(ValueError, match="unknown method"):
         segment_video(seq.frames, method="magic")
+    with pytest.raises(ValueError, match="background_layers"):
+        segment_video(seq.frames, flows=seq.flows, background_layers=0)
 
 
 def test_real_sequence_beats_chance():

@@ -15,6 +15,7 @@ from motion4d._validate import check_image_pair
 from motion4d.flow.median import _median, _occlusion, _weighted_median
 from motion4d.flow.pyramid import build_pyramid, pyramid_sizes
 from motion4d.flow.structure_texture import _decompose, _rescale
+from motion4d.flow.warp import resize_flow
 
 __all__ = ["FAST_PARAMS", "VariationalFlowParams", "flow_fast", "flow_variational"]
 
@@ -356,18 +357,6 @@ def _linearise(level0, dx0, dy0, level1, dx1, dy1, flow, blend, interp):
     return ix, iy, it
 
 
-def _resize_flow(flow: np.ndarray, h: int, w: int) -> np.ndarray:
-    import cv2
-
-    fh, fw = flow.shape[:2]
-    if (fh, fw) == (h, w):
-        return flow
-    out = cv2.resize(flow, (w, h), interpolation=cv2.INTER_LINEAR)
-    out[..., 0] *= w / fw
-    out[..., 1] *= h / fh
-    return out
-
-
 def _classic_flow(i0: np.ndarray, i1: np.ndarray, p: VariationalFlowParams) -> np.ndarray:
     """Pure solver: validated float32 gray frames in [0, 1] -> (H, W, 2) float32 flow."""
     from motion4d.flow._variational_numba import _irls_sor
@@ -405,7 +394,7 @@ def _classic_flow(i0: np.ndarray, i1: np.ndarray, p: VariationalFlowParams) -> n
             h, w = sizes[level]
             if flow is None:
                 flow = np.zeros((h, w, 2), np.float32)
-            flow = np.ascontiguousarray(_resize_flow(flow, h, w), np.float32)
+            flow = np.ascontiguousarray(resize_flow(flow, h, w), np.float32)
             level0, level1 = pyr0[level], pyr1[level]
             dx0, dy0 = _derivatives(level0)
             dx1, dy1 = _derivatives(level1)
@@ -435,5 +424,5 @@ def _classic_flow(i0: np.ndarray, i1: np.ndarray, p: VariationalFlowParams) -> n
                         )  # fmt: skip
                     else:
                         flow = _median(flow, p.median_size)
-    flow = _resize_flow(flow, height, width)
+    flow = resize_flow(flow, height, width)
     return np.ascontiguousarray(flow, np.float32)

@@ -72,12 +72,15 @@ def resize_flow(flow: np.ndarray, height: int, width: int) -> np.ndarray:
     Returns
     -------
     ndarray of shape (height, width, 2), float32
-        Bilinearly resampled flow with u scaled by width / w and v by height / h.
+        Bilinearly resampled flow with u scaled by width / w and v by height / h
+        (the input itself, as float32, when it has the size already).
     """
     import cv2
 
     f = check_flow(flow)
     h, w = f.shape[:2]
+    if (h, w) == (int(height), int(width)):
+        return f
     out = cv2.resize(f, (int(width), int(height)), interpolation=cv2.INTER_LINEAR)
     out[..., 0] *= width / w
     out[..., 1] *= height / h

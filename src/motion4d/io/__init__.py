@@ -18,7 +18,7 @@ from motion4d.io.hopkins import (
     read_hopkins,
     read_trajectories,
 )
-from motion4d.io.image import read_image, write_image
+from motion4d.io.image import fit_size, read_image, resize_images, write_image
 from motion4d.io.ply import GaussianPly, read_gaussian_ply, write_gaussian_ply
 from motion4d.io.scene import (
     SceneFrame,
@@ -41,6 +41,7 @@ __all__ = [
     "check_output_path",
     "find_trajectory_files",
     "find_transforms",
+    "fit_size",
     "load_split_images",
     "read_flo",
     "read_flow",
@@ -51,6 +52,7 @@ __all__ = [
     "read_kitti_flow",
     "read_trajectories",
     "read_transforms",
+    "resize_images",
     "write_flo",
     "write_flow",
     "write_gaussian_ply",

@@ -10,7 +10,7 @@ import numpy as np
 from motion4d._validate import check_image
 from motion4d.io.atomic import atomic_path
 
-__all__ = ["IMAGE_EXTENSIONS", "read_image", "write_image"]
+__all__ = ["IMAGE_EXTENSIONS", "fit_size", "read_image", "resize_images", "write_image"]
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp")
 
@@ -81,3 +81,55 @@ def write_image(path: str | os.PathLike[str], image: np.ndarray) -> None:
     with atomic_path(path) as tmp:
         if not cv2.imwrite(str(tmp), arr):
             raise OSError(f"could not write image {str(path)!r}")
+
+
+def fit_size(height: int, width: int, max_side: int | None) -> tuple[int, int]:
+    """Size (height, width) scaled down so the longer side is at most `max_side`.
+
+    Sizes already within the limit (or ``max_side=None``) are returned
+    unchanged; a scaled side is never below 8 pixels.
+
+    Parameters
+    ----------
+    height, width : int
+    max_side : int or None
+
+    Returns
+    -------
+    (int, int)
+    """
+    if max_side is None or max(height, width) <= max_side:
+        return int(height), int(width)
+    s = max_side / max(height, width)
+    return max(8, round(height * s)), max(8, round(width * s))
+
+
+def resize_images(
+    images: np.ndarray, size: tuple[int, int], *, nearest: bool = False
+) -> np.ndarray:
+    """Resize a stack of images (or label maps) to ``size = (height, width)``.
+
+    Area averaging (`cv2.INTER_AREA`, alias-free when shrinking) by default;
+    nearest-neighbour for label maps. The input comes back as is when it has
+    the size already.
+
+    Parameters
+    ----------
+    images : ndarray of shape (N, H, W) or (N, H, W, C)
+    size : (int, int)
+    nearest : bool, default False
+
+    Returns
+    -------
+    ndarray of shape (N, height, width[, C]), the input's dtype
+    """
+    import cv2
+
+    arr = np.asarray(images)
+    if arr.ndim not in (3, 4):
+        raise ValueError(f"images must have shape (N, H, W) or (N, H, W, C); got {arr.shape}")
+    if arr.shape[1:3] == tuple(size):
+        return arr
+    interp = cv2.INTER_NEAREST if nearest else cv2.INTER_AREA
+    dsize = (int(size[1]), int(size[0]))
+    return np.stack([cv2.resize(a, dsize, interpolation=interp) for a in arr])

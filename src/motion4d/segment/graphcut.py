@@ -273,7 +273,8 @@ def alpha_expansion(
         Initial labelling in [0, L); the per-pixel arg-min of the data cost by
         default.
     max_cycles : int, default 5
-        Most cycles over all labels.
+        Most cycles over all labels. With two labels a single max-flow gives
+        the exact minimum and no cycles are needed.
 
     Returns
     -------
@@ -313,7 +314,16 @@ def alpha_expansion(
     current = energy(flat)
     energies = [current]
     cycles = 0
-    if num_labels > 1:
+    if num_labels == 2:
+        # two labels: the expansion of label 1 from the all-0 labelling ranges over
+        # every labelling, so one max-flow gives the global minimum
+        cand = _expansion_move(1, np.zeros_like(flat), flat_cost, p, q, wgt)
+        e = energy(cand)
+        cycles = 1
+        if e < current - 1e-9 * max(1.0, abs(current)):
+            flat, current = cand, e
+        energies.append(current)
+    elif num_labels > 2:
         for cycle in range(1, int(max_cycles) + 1):
             cycles = cycle
             improved = False

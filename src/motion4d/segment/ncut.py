@@ -35,15 +35,9 @@ from scipy import sparse
 from scipy.sparse.linalg import eigsh
 
 from motion4d._validate import check_flow, check_image, check_positive
+from motion4d.io.image import resize_images
 
 __all__ = ["ncut_frames", "ncut_value_sparse", "spatiotemporal_affinity"]
-
-
-def _resize(image: np.ndarray, size: tuple[int, int], nearest: bool = False) -> np.ndarray:
-    import cv2
-
-    interp = cv2.INTER_NEAREST if nearest else cv2.INTER_AREA
-    return cv2.resize(image, (size[1], size[0]), interpolation=interp)
 
 
 def spatiotemporal_affinity(
@@ -251,8 +245,8 @@ def ncut_frames(
     if k < 1 or k > nf * hs * ws:
         raise ValueError(f"num_layers must be between 1 and {nf * hs * ws}; got {num_layers}")
     sx, sy = ws / w, hs / h
-    small = np.stack([_resize(f, (hs, ws)) for f in fr])
-    sflow = np.stack([_resize(np.nan_to_num(f), (hs, ws)) for f in fl]) * np.array([sx, sy])
+    small = resize_images(fr, (hs, ws))
+    sflow = resize_images(np.nan_to_num(fl), (hs, ws)) * np.array([sx, sy])
     s = (sx + sy) / 2
     aff = spatiotemporal_affinity(
         small,
@@ -265,4 +259,4 @@ def ncut_frames(
     gen = np.random.default_rng(rng)
     lab = _recursive(aff, k, gen) if recursive else _kway(aff, k, gen)
     lab = lab.reshape(nf, hs, ws).astype(np.int32)
-    return np.stack([_resize(x, (h, w), nearest=True) for x in lab]).astype(np.int32)
+    return resize_images(lab, (h, w), nearest=True).astype(np.int32)

@@ -13,6 +13,18 @@ object-like layers and merges the others into the background.
 The methods (`VIDEO_METHODS`, the default first):
 
 ``graphcut``
+    The flow of each frame clustered by k-means into more layers than asked
+    (``background_layers - 1`` extra), identities kept along the flow; layers
+    that one motion describes merged (Wang & Adelson [1]_); the most
+    object-like layers named the objects and the rest, the camera-induced
+    layers of a scene with parallax or reflections, grouped as the background
+    (`select_objects`). A Potts MRF over the groups then refines the labels
+    with GrabCut's iterations [4]_: motion likelihood of each group (its best
+    layer: a homography per background layer, an affine motion per object),
+    a colour GMM per group over the video, the labels propagated from the
+    previous frame, contrast-sensitive smoothness, solved by alpha-expansion
+    [2]_ (one exact max-flow with two groups).
+``graphcut-layers``
     Wang-Adelson affine layers (`motion_layers`) per frame, seeded with the
     previous frame's motions, refined by a contrast-sensitive Potts MRF solved
     with alpha-expansion (`graphcut.refine_labels`) whose data term adds a
@@ -42,6 +54,8 @@ References
    via graph cuts", IEEE TPAMI 23(11), 2001.
 .. [3] J. Shi, J. Malik, "Motion segmentation and tracking using normalized
    cuts", ICCV 1998.
+.. [4] C. Rother, V. Kolmogorov, A. Blake, "GrabCut: interactive foreground
+   extraction using iterated graph cuts", SIGGRAPH 2004.
 """
 
 from __future__ import annotations
@@ -54,6 +68,7 @@ import numpy as np
 from scipy import ndimage
 
 from motion4d._validate import check_flow, check_image
+from motion4d.io.image import fit_size, resize_images
 from motion4d.segment import temporal
 from motion4d.segment.motion_layers import motion_layers, motion_residuals
 
@@ -238,13 +253,18 @@ def _match_clusters(labels: np.ndarray, reference: np.ndarray, num_labels: int) 
 
 
 def _layer_motion_cost(
-    flow: np.ndarray, labels: np.ndarray, num_labels: int, *, min_sigma: float, max_cost: float
+    flow: np.ndarray,
+    labels: np.ndarray,
+    homography: np.ndarray,
+    *,
+    min_sigma: float,
+    max_cost: float,
 ) -> np.ndarray:
     """Gaussian negative log-likelihood (nats) of the flow under each layer's motion.
 
-    Layer 0 (the background) gets a homography, the camera motion of a planar
-    or distant scene; the other layers an affine motion (Wang & Adelson). Each
-    layer's per-axis noise variance is estimated robustly from its own
+    Background layers (``homography[k]``) get a homography, the camera motion of
+    a planar or distant surface; the others an affine motion (Wang & Adelson).
+    Each layer's per-axis noise variance is estimated robustly from its own
     residuals: for an isotropic 2-D Gaussian ``r^2 / s^2`` is chi-square with 2
     degrees of freedom, whose median is 2 ln 2, so ``s^2 = median(r^2) / (2 ln 2)``
     (floored at `min_sigma`^2, the flow's precision). A layer that fits loosely
@@ -254,12 +274,13 @@ def _layer_motion_cost(
     from motion4d.segment.motion_layers import fit_affine_flow, fit_homography_flow
 
     h, w = labels.shape
+    num_labels = len(homography)
     out = np.full((num_labels, h, w), max_cost, np.float64)
     for k in range(num_labels):
         mask = labels == k
         if mask.sum() < 50:
             continue
-        fit = fit_homography_flow if k == 0 else fit_affine_flow
+        fit = fit_homography_flow if homography[k] else fit_affine_flow
         model = fit(flow, mask)
         if model is None:
             continue
@@ -295,6 +316,103 @@ def _kmeans_init(motion: np.ndarray, num_labels: int, rng: np.random.Generator) 
     return out
 
 
+def _merge_similar_layers(
+    layers: np.ndarray,
+    motion: np.ndarray,
+    *,
+    noise_factor: float = 2.0,
+    min_distance: float = 0.5,
+    num_frames: int = 8,
+) -> np.ndarray:
+    """Merge layers whose motions predict the same flow (Wang & Adelson's merging).
+
+    A homography is fitted to each layer on up to `num_frames` frames spread
+    over the video. Two layers move as one when, on the pixels of both, the
+    flows their two motions predict differ (median distance over the pixels,
+    then over the frames) by less than ``max(min_distance, noise_factor * r)``
+    pixels, r being the larger of the two layers' median fitting residuals: a
+    difference their own fitting noise explains. The closest pair merges first
+    and the test repeats until no pair passes, so over-clustering the flow
+    splits nothing that moves as one.
+    """
+    from motion4d.segment.motion_layers import fit_homography_flow
+
+    nt, h, w = motion.shape[:3]
+    frames = np.unique(np.linspace(0, nt - 1, min(nt, num_frames)).round().astype(int))
+    ys, xs = np.mgrid[0:h, 0:w]
+    pts = np.stack([xs, ys, np.ones_like(xs)], axis=-1).astype(np.float64)
+    out = layers.copy()
+
+    def predicted(model: np.ndarray) -> np.ndarray:
+        q = pts @ model.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return q[..., :2] / q[..., 2:] - pts[..., :2]
+
+    while True:
+        ids = [int(i) for i in np.unique(out[out >= 0])]
+        fits = {}
+        for i in ids:
+            for t in frames:
+                mask = out[t] == i
+                model = fit_homography_flow(motion[t], mask) if mask.sum() >= 50 else None
+                if model is not None:
+                    pred = predicted(model)
+                    r = np.linalg.norm(pred - motion[t], axis=-1)[mask]
+                    fits[i, t] = (pred, float(np.nanmedian(r)))
+        best, best_margin = None, 0.0
+        for a, i in enumerate(ids):
+            for j in ids[a + 1 :]:
+                dists, noise = [], []
+                for t in frames:
+                    if (i, t) not in fits or (j, t) not in fits:
+                        continue
+                    union = (out[t] == i) | (out[t] == j)
+                    d = np.linalg.norm(fits[i, t][0] - fits[j, t][0], axis=-1)[union]
+                    dists.append(float(np.nanmedian(d)))
+                    noise.append(max(fits[i, t][1], fits[j, t][1]))
+                if not dists:
+                    continue
+                limit = max(min_distance, noise_factor * float(np.median(noise)))
+                margin = float(np.median(dists)) / limit
+                if margin < 1.0 and (best is None or margin < best_margin):
+                    best, best_margin = (i, j), margin
+        if best is None:
+            return out
+        out[out == best[1]] = best[0]
+
+
+def _apply_merges(layers: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Carry the merges found on a subsampled copy (`before` -> `after`) to `layers`.
+
+    The merged ids are renumbered 0, 1, ... in their order (0 stays first).
+    """
+    lut = np.arange(int(layers.max()) + 1)
+    sel = before >= 0
+    lut[before[sel]] = after[sel]
+    _, lut = np.unique(lut, return_inverse=True)
+    return np.where(layers >= 0, lut[np.maximum(layers, 0)], -1).astype(np.int32)
+
+
+def _group_layers(layers: np.ndarray, motion: np.ndarray, num_groups: int) -> np.ndarray:
+    """Look-up table layer id -> group: 0 the background, 1.. the kept objects.
+
+    `select_objects` keeps the ``num_groups - 1`` most object-like layers; the
+    others, camera-induced layers of the background, all map to group 0.
+    """
+    num = int(layers.max()) + 1
+    lut = np.zeros(max(num, 1), np.int32)
+    if num <= 0:
+        return lut
+    kept = select_objects(_name_layers(layers), motion, num_groups)
+    sel = layers >= 0
+    pairs = np.zeros((num, int(kept.max()) + 1), np.int64)
+    np.add.at(pairs, (layers[sel], kept[sel]), 1)
+    target = pairs.argmax(axis=1)
+    objects = [g for g in np.unique(target) if g != 0]
+    remap = {0: 0, **{int(g): n + 1 for n, g in enumerate(objects)}}
+    return np.array([remap[int(g)] for g in target], np.int32)
+
+
 def _method_graphcut(
     frames: np.ndarray,
     flows: np.ndarray,
@@ -302,44 +420,84 @@ def _method_graphcut(
     *,
     num_layers: int | None,
     rng: np.random.Generator,
+    background_layers: int = 3,
     smoothness: float = 50.0,
     color_weight: float = 1.0,
     temporal_weight: float = 1.0,
-    num_iter: int = 1,
+    num_iter: int = 2,
     min_sigma: float = 0.25,
     max_cost: float = 10.0,
     refine: bool = True,
+    max_cycles: int = 1,
 ) -> np.ndarray:
-    """Motion + appearance Potts MRF (GrabCut-style iterations) from a k-means start."""
-    from motion4d.segment.graphcut import alpha_expansion, gmm_color_cost, grabcut_weights
+    """Motion + appearance Potts MRF (GrabCut-style) from k-means layers.
 
+    The flow of each frame is clustered into ``K - 1 + background_layers``
+    layers (k-means, identities kept along the flow); `select_objects` names the
+    ``K - 1`` most object-like of them the objects and the others, the
+    camera-induced layers of a scene that one homography does not describe
+    (parallax between near and far surfaces, reflections), the background. The
+    MRF then labels pixels with the K groups: a group's motion cost is the
+    lowest of its layers' costs (a homography per background layer, an affine
+    motion per object), plus a colour GMM per group over the video and the
+    labels propagated from the previous frame, with GrabCut's contrast-sensitive
+    Potts weights, by alpha-expansion.
+    """
+    from motion4d.segment.graphcut import (
+        alpha_expansion,
+        gmm_color_cost,
+        grabcut_weights,
+        temporal_data_cost,
+    )
+
+    if int(background_layers) != background_layers or background_layers < 1:
+        raise ValueError(f"background_layers must be an integer >= 1; got {background_layers!r}")
+    # counting and merging layers needs the motions of regions, not every pixel:
+    # both run on a grid of about 320 pixels along the longer side (flow
+    # vectors keep their pixel units, so residual thresholds are unchanged)
+    stride = max(1, round(max(motion.shape[1:3]) / 320))
+    coarse = motion[:, ::stride, ::stride]
     if num_layers is None:
-        mid = motion[len(motion) // 2]
-        found = motion_layers(mid, rng=rng)
+        found = motion_layers(coarse[len(motion) // 2], rng=rng)
         k = max(2, len(found.motions)) if found else 2
     else:
         k = num_layers
-    seg = _kmeans_init(motion, k, rng)
+    num_sub = k - 1 + int(background_layers)
+    sub = _kmeans_init(motion, num_sub, rng)
+    merged = _merge_similar_layers(sub[:, ::stride, ::stride], coarse)
+    sub = _apply_merges(sub, sub[:, ::stride, ::stride], merged)
+    group = _group_layers(sub, motion, k)
     if not refine or k < 2:
-        return seg
+        return np.where(sub >= 0, group[np.maximum(sub, 0)], -1)
+    k = int(group.max()) + 1
+    homography = group == 0
     nt = len(frames)
+    seg = np.where(sub >= 0, group[np.maximum(sub, 0)], -1)
     for _ in range(int(num_iter)):
         color = gmm_color_cost(frames, seg, k, rng=rng) if color_weight > 0 else None
         out = np.empty_like(seg)
         for t in range(nt):
-            cost = _layer_motion_cost(motion[t], seg[t], k, min_sigma=min_sigma, max_cost=max_cost)
+            layer_cost = _layer_motion_cost(
+                motion[t], sub[t], homography, min_sigma=min_sigma, max_cost=max_cost
+            )
+            cost = np.stack([layer_cost[group == g].min(axis=0) for g in range(k)])
             if color is not None:
                 cost = cost + color_weight * color[:, t]
             if t > 0 and temporal_weight > 0:
                 prop = temporal.propagate_labels(out[t - 1], flows[t - 1])
-                from motion4d.segment.graphcut import temporal_data_cost
-
                 cost = cost + temporal_weight * temporal_data_cost(prop, k)
             init = np.where(seg[t] >= 0, seg[t], np.argmin(cost, axis=0))
             res = alpha_expansion(
-                cost, grabcut_weights(frames[t]), smoothness=smoothness, labels=init, max_cycles=2
+                cost,
+                grabcut_weights(frames[t]),
+                smoothness=smoothness,
+                labels=init,
+                max_cycles=max_cycles,
             )
             out[t] = res.labels
+            # each pixel moves to the cheapest layer of its new group
+            masked = np.where(group[:, None, None] == out[t][None], layer_cost, np.inf)
+            sub[t] = np.argmin(masked, axis=0)
         seg = out
     return seg
 
@@ -527,7 +685,7 @@ def _register(name: str, function: Callable, summary: str, needs_flow: bool = Tr
 _register(
     "graphcut",
     _method_graphcut,
-    "k-means of the flow refined by a Potts MRF: layer motion + colour GMM + temporal terms",
+    "k-means layers merged and grouped (objects, multi-layer background), GrabCut-style MRF",
 )
 _register(
     "graphcut-layers",
@@ -666,22 +824,6 @@ def select_objects(labels: np.ndarray, motion: np.ndarray, num_layers: int) -> n
     return out
 
 
-def _working_size(h: int, w: int, max_side: int | None) -> tuple[int, int]:
-    if max_side is None or max(h, w) <= max_side:
-        return h, w
-    s = max_side / max(h, w)
-    return max(8, round(h * s)), max(8, round(w * s))
-
-
-def _resize_stack(arr: np.ndarray, size: tuple[int, int], nearest: bool = False) -> np.ndarray:
-    import cv2
-
-    if arr.shape[1:3] == size:
-        return arr
-    interp = cv2.INTER_NEAREST if nearest else cv2.INTER_AREA
-    return np.stack([cv2.resize(a, (size[1], size[0]), interpolation=interp) for a in arr])
-
-
 def estimate_video_flows(
     frames: np.ndarray,
     *,
@@ -715,8 +857,8 @@ def estimate_video_flows(
 
     video = np.asarray(frames, np.float32)
     nt, h, w = video.shape[:3]
-    hs, ws = _working_size(h, w, max_side)
-    small = _resize_stack(video, (hs, ws))
+    hs, ws = fit_size(h, w, max_side)
+    small = resize_images(video, (hs, ws))
     pairs: Iterable = range(nt - 1)
     if progress is not None:
         pairs = progress(pairs)
@@ -788,7 +930,7 @@ def segment_video(
     spec = VIDEO_METHODS[name]
     video = _check_frames(frames)
     nt, h, w = video.shape[:3]
-    hs, ws = _working_size(h, w, max_side)
+    hs, ws = fit_size(h, w, max_side)
     if num_layers is not None:
         most = max(1, (hs * ws) // 144)
         if int(num_layers) != num_layers or not 1 <= int(num_layers) <= most:
@@ -802,9 +944,9 @@ def segment_video(
         if fl.shape != (nt - 1, h, w, 2):
             raise ValueError(f"flows must have shape {(nt - 1, h, w, 2)}; got {fl.shape}")
         fl = np.stack([check_flow(f, "flows") for f in fl])
-    work = _resize_stack(video, (hs, ws))
+    work = resize_images(video, (hs, ws))
     if flows is not None:
-        fl = _resize_stack(np.nan_to_num(fl), (hs, ws)) * np.array([ws / w, hs / h], np.float32)
+        fl = resize_images(np.nan_to_num(fl), (hs, ws)) * np.array([ws / w, hs / h], np.float32)
     elif spec.needs_flow:
         fl = estimate_video_flows(
             work, method=flow_method, max_side=flow_max_side, progress=progress
@@ -819,7 +961,7 @@ def segment_video(
     if num_layers is not None:
         raw = select_objects(raw, motion, num_layers)
     labels = _name_layers(raw)
-    labels = _resize_stack(labels, (h, w), nearest=True).astype(np.int32)
+    labels = resize_images(labels, (h, w), nearest=True).astype(np.int32)
     seconds = time.perf_counter() - start
     message = "" if (labels >= 0).any() else "no pixel could be assigned to a layer"
     return VideoSegmentation(labels, fl.astype(np.float32), name, seconds, message)
