@@ -29,6 +29,20 @@ def test_matches_follow_the_large_motion(big_motion):
     assert good.mean() > 0.85
 
 
+def test_forward_backward_threshold_keeps_a_subset_of_accurate_matches(big_motion):
+    f0, f1 = big_motion.frames
+    src, dst = match_features(f0, f1)
+    tight_src, tight_dst = match_features(f0, f1, max_error=0.02)
+    assert src.dtype == dst.dtype == np.float64 and src.shape == dst.shape == (len(src), 2)
+    assert 0 < len(tight_src) < len(src)
+    # the same corners are detected; a tighter check only drops matches
+    assert np.isin(tight_src.view(complex), src.view(complex)).all()
+    flow = big_motion.flows[0]
+    xi, yi = np.round(tight_src).astype(int).T
+    err = np.linalg.norm(tight_dst - tight_src - flow[yi, xi], axis=1)
+    assert np.mean(err < 0.5) > 0.97
+
+
 def test_sequential_ransac_finds_both_motions(big_motion):
     dom = dominant_motions(big_motion.frames[0], big_motion.frames[1], model="translation")
     assert dom and len(dom.motions) >= 2

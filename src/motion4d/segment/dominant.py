@@ -2,8 +2,8 @@
 
 For large inter-frame motion, where dense flow breaks down, the motions are
 found from sparse correspondences: Shi-Tomasi corners [2]_ of frame t are
-tracked into frame t+1 with pyramidal Lucas-Kanade (OpenCV), matches that fail
-a forward-backward check are dropped, and sequential RANSAC
+tracked into frame t+1 with pyramidal Lucas-Kanade (`motion4d.track.KLTTracker`),
+matches that fail a forward-backward check [4]_ are dropped, and sequential RANSAC
 (`motion4d.geometry.sequential_ransac`, Rabaud report section 4.2.2 [1]_) fits
 translation, affine or homography models one after the other, each on the
 matches the previous ones left. Every pixel is then given to the motion that
@@ -18,6 +18,8 @@ References
 .. [2] J. Shi and C. Tomasi, "Good Features to Track", CVPR 1994.
 .. [3] M. A. Fischler, R. C. Bolles, "Random sample consensus", Communications of
    the ACM 24(6), 1981.
+.. [4] Z. Kalal, K. Mikolajczyk and J. Matas, "Forward-Backward Error:
+   Automatic Detection of Tracking Failures", ICPR 2010.
 """
 
 from __future__ import annotations
@@ -67,10 +69,6 @@ class DominantMotions:
         return len(self.motions) > 0
 
 
-def _to_uint8(gray: np.ndarray) -> np.ndarray:
-    return (np.clip(gray, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-
-
 def match_features(
     image0: np.ndarray,
     image1: np.ndarray,
@@ -82,6 +80,11 @@ def match_features(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Corner matches between two frames: Shi-Tomasi corners tracked by pyramidal KLT.
 
+    The corners [2]_ of `image0` are followed into `image1` by translation
+    pyramidal Lucas-Kanade (`motion4d.track.KLTTracker`, without its affine
+    consistency check); its forward-backward check [4]_ drops the matches that do
+    not track back to within `max_error` of where they started.
+
     Parameters
     ----------
     image0, image1 : ndarray of shape (H, W) or (H, W, 3)
@@ -89,7 +92,7 @@ def match_features(
     min_distance : int, default 5
         Smallest distance between corners (pixels).
     window : int, default 11
-        Side of the KLT window (pixels); small windows straddle fewer motion
+        Odd side of the KLT window (pixels); small windows straddle fewer motion
         boundaries.
     max_error : float, default 0.5
         Largest forward-backward tracking error (pixels) of a kept match.
@@ -98,24 +101,25 @@ def match_features(
     -------
     src, dst : ndarray of shape (N, 2), float64
     """
-    import cv2
+    from motion4d.track import KLTTracker
 
     a, b = check_image_pair(image0, image1, gray=True)
-    g0, g1 = _to_uint8(a), _to_uint8(b)
-    pts = cv2.goodFeaturesToTrack(
-        g0, maxCorners=int(max_points), qualityLevel=0.005, minDistance=int(min_distance)
+    # pyramid levels for motions up to a few tens of pixels (fewer on small images)
+    levels = int(np.clip(np.log2(max(a.shape) / 8), 3, 6))
+    tracker = KLTTracker(
+        max_features=int(max_points),
+        quality_level=0.005,
+        min_distance=float(min_distance),
+        window_size=int(window),
+        num_levels=levels,
+        fb_threshold=float(max_error),
+        affine_check=False,
+        detect_interval=0,
     )
-    if pts is None:
-        return np.zeros((0, 2)), np.zeros((0, 2))
-    size = max(g0.shape)
-    levels = int(max(2, min(5, np.log2(max(size, 32) / 16))))
-    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-3)
-    params = {"winSize": (int(window), int(window)), "maxLevel": levels, "criteria": crit}
-    fwd, st, _ = cv2.calcOpticalFlowPyrLK(g0, g1, pts, None, **params)
-    bwd, st2, _ = cv2.calcOpticalFlowPyrLK(g1, g0, fwd, None, **params)
-    err = np.linalg.norm((bwd - pts).reshape(-1, 2), axis=1)
-    ok = (st.ravel() == 1) & (st2.ravel() == 1) & (err < max_error)
-    return pts.reshape(-1, 2)[ok].astype(np.float64), fwd.reshape(-1, 2)[ok].astype(np.float64)
+    _, start = tracker.update(a)
+    ids, end = tracker.update(b)
+    # a fresh tracker numbers the corners of the first frame 0, 1, ...
+    return start[ids], end
 
 
 def photometric_residuals(

@@ -351,7 +351,8 @@ class KLTTracker:
         self._history: list[tuple[np.ndarray, np.ndarray]] = []
 
     def _npix(self) -> int:
-        return self.params.affine_window_size**2
+        # templates are kept only for the affine check
+        return self.params.affine_window_size**2 if self.params.affine_check else 0
 
     @property
     def ids(self) -> np.ndarray:
@@ -491,6 +492,9 @@ class KLTTracker:
         tgy = np.empty((m, self._npix()), np.float32)
         hess = np.empty((m, 36), np.float64)
         spread = np.empty(m, np.float64)
+        if not p.affine_check:
+            self._add_features(corners, tpl, tgx, tgy, np.zeros((m, 36)), np.zeros(m))
+            return
         gx, gy = cur.gradients()
         _k.sample_templates(
             cur.image,
@@ -514,6 +518,11 @@ class KLTTracker:
         spread = spread[ok]
         m = len(corners)
         hinv = np.linalg.inv(hess).reshape(m, 36) if m else np.zeros((0, 36))
+        self._add_features(corners, tpl, tgx, tgy, hinv, spread)
+
+    def _add_features(self, corners, tpl, tgx, tgy, hinv, spread) -> None:
+        """Append new features (positions and their affine-check templates)."""
+        m = len(corners)
         self._ids = np.concatenate([self._ids, np.arange(self._next_id, self._next_id + m)])
         self._next_id += m
         self._pos = np.concatenate([self._pos, corners])
