@@ -98,3 +98,28 @@ def test_bad_costs():
         alpha_expansion(np.ones((2, 4, 5)), pw)
     with pytest.raises(ValueError, match="labels"):
         alpha_expansion(np.ones((2, 4, 4)), pw, labels=np.full((4, 4), 2))
+
+
+@pytest.mark.parametrize("num", [2, 3])
+def test_free_mask_fixes_the_other_pixels_and_matches_brute_force(num):
+    rng = np.random.default_rng(7)
+    pw = contrast_weights(rng.random((3, 4)), connectivity=8)
+    cost = rng.random((num, 3, 4)) * 2
+    start = rng.integers(0, num, (3, 4))
+    free = np.zeros((3, 4), bool)
+    free[1:, 1:3] = True
+    res = alpha_expansion(cost, pw, smoothness=1.0, labels=start, free=free)
+    np.testing.assert_array_equal(res.labels[~free], start[~free])
+    assert res.energy == pytest.approx(potts_energy(cost, res.labels, pw, smoothness=1.0))
+    assert res.energies[0] == pytest.approx(potts_energy(cost, start, pw, smoothness=1.0))
+    # the best labelling with the fixed pixels kept
+    cells = np.flatnonzero(free)
+    best = np.inf
+    for f in itertools.product(range(num), repeat=len(cells)):
+        lab = start.ravel().copy()
+        lab[cells] = f
+        best = min(best, potts_energy(cost, lab.reshape(3, 4), pw, smoothness=1.0))
+    if num == 2:
+        assert res.energy == pytest.approx(best)
+    else:
+        assert best - 1e-9 <= res.energy <= 2 * best

@@ -7,6 +7,7 @@ from motion4d.segment.mask_metrics import evaluate_masks, foreground_mask, iou
 from motion4d.segment.video import (
     VIDEO_METHODS,
     _merge_similar_layers,
+    _near_boundaries,
     backward_flow_from_forward,
     segment_video,
 )
@@ -57,6 +58,15 @@ def test_merge_joins_pieces_of_one_motion_only():
     assert len(np.unique(merged[0][labels != 3])) == 1
     assert np.all(merged[0][labels == 3] == merged[0][20, 30])
     assert merged[0][20, 30] != merged[0][0, 0]
+
+
+def test_band_around_label_boundaries():
+    labels = np.zeros((20, 30), np.int32)
+    labels[:, 15:] = 1
+    band = _near_boundaries(labels, 3)
+    cols = np.flatnonzero(band.any(axis=0))
+    assert cols.min() == 11 and cols.max() == 18 and band.all(axis=0)[cols].all()
+    assert not _near_boundaries(np.zeros((5, 5), np.int32), 3).any()
 
 
 def test_background_with_parallax_stays_background():

@@ -258,6 +258,7 @@ def alpha_expansion(
     smoothness: float = 1.0,
     labels: np.ndarray | None = None,
     max_cycles: int = 5,
+    free: np.ndarray | None = None,
 ) -> ExpansionResult:
     """Minimise a generalized Potts energy by alpha-expansion graph cuts [1]_.
 
@@ -275,6 +276,12 @@ def alpha_expansion(
     max_cycles : int, default 5
         Most cycles over all labels. With two labels a single max-flow gives
         the exact minimum and no cycles are needed.
+    free : ndarray of shape (H, W), bool, optional
+        Pixels allowed to change (a narrow band around the boundaries of
+        `labels`, as in banded graph cuts [7]_); the others keep their label
+        of `labels`, and the max-flow graphs hold only the free pixels, their
+        edges to fixed neighbours folded into the data term. All pixels by
+        default.
 
     Returns
     -------
@@ -284,6 +291,11 @@ def alpha_expansion(
     ------
     ValueError
         If shapes disagree or costs are negative or not finite.
+
+    References
+    ----------
+    .. [7] H. Lombaert, Y. Sun, L. Grady, C. Xu, "A multilevel banded graph
+       cuts method for fast image segmentation", ICCV 2005.
     """
     cost = np.asarray(data_cost, np.float64)
     if cost.ndim != 3:
@@ -307,10 +319,21 @@ def alpha_expansion(
     flat_cost = cost.reshape(num_labels, -1)
     flat = lab.ravel()
     p, q, wgt = _edges(pairwise, smoothness)
+    full = flat
+    offset = 0.0
+    if free is not None:
+        free_flat = np.asarray(free, bool).ravel()
+        if free_flat.size != flat.size:
+            raise ValueError(f"free must have shape {pairwise.shape}; got {np.shape(free)}")
+        full = flat.copy()
+        flat_cost, flat, p, q, wgt, idx = _restrict(flat_cost, flat, p, q, wgt, free_flat)
 
     def energy(f: np.ndarray) -> float:
         return float(flat_cost[f, np.arange(f.size)].sum() + np.sum(wgt * (f[p] != f[q])))
 
+    if free is not None:
+        # the fixed pixels add a constant: report energies of the whole labelling
+        offset = potts_energy(cost, lab, pairwise, smoothness=smoothness) - energy(flat)
     current = energy(flat)
     energies = [current]
     cycles = 0
@@ -335,7 +358,33 @@ def alpha_expansion(
             energies.append(current)
             if not improved:
                 break
-    return ExpansionResult(flat.reshape(pairwise.shape).astype(np.int32), current, energies, cycles)
+    if free is not None:
+        full[idx] = flat
+        flat = full
+    energies = [e + offset for e in energies]
+    return ExpansionResult(
+        flat.reshape(pairwise.shape).astype(np.int32), current + offset, energies, cycles
+    )
+
+
+def _restrict(cost, labels, p, q, wgt, free):
+    """The energy over the `free` pixels with the others fixed (Potts edges folded in).
+
+    An edge from a free pixel to a fixed one of label g adds ``w [l != g]`` to
+    the free pixel's cost of label l; edges between fixed pixels are constant.
+    """
+    idx = np.flatnonzero(free)
+    local = np.full(free.size, -1, np.int64)
+    local[idx] = np.arange(len(idx))
+    out = cost[:, idx].copy()
+    for a, b in ((p, q), (q, p)):
+        sel = free[a] & ~free[b]
+        la, g, w = local[a[sel]], labels[b[sel]], wgt[sel]
+        out += np.bincount(la, w, minlength=len(idx))[None]
+        np.add.at(out, (g, la), -w)
+    np.maximum(out, 0.0, out=out)  # rounding of the folded sums
+    both = free[p] & free[q]
+    return out, labels[idx].copy(), local[p[both]], local[q[both]], wgt[both], idx
 
 
 def motion_data_cost(residuals: np.ndarray, *, threshold: float = 1.0) -> np.ndarray:

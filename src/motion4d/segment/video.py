@@ -413,6 +413,18 @@ def _group_layers(layers: np.ndarray, motion: np.ndarray, num_groups: int) -> np
     return np.array([remap[int(g)] for g in target], np.int32)
 
 
+def _near_boundaries(labels: np.ndarray, radius: int) -> np.ndarray:
+    """Pixels within `radius` pixels of a boundary between two labels."""
+    edge = np.zeros(labels.shape, bool)
+    edge[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+    edge[:, :-1] |= labels[:, 1:] != labels[:, :-1]
+    edge[1:] |= labels[1:] != labels[:-1]
+    edge[:-1] |= labels[1:] != labels[:-1]
+    if not edge.any():
+        return edge
+    return ndimage.distance_transform_edt(~edge) <= radius
+
+
 def _method_graphcut(
     frames: np.ndarray,
     flows: np.ndarray,
@@ -429,6 +441,7 @@ def _method_graphcut(
     max_cost: float = 10.0,
     refine: bool = True,
     max_cycles: int = 1,
+    band: int | None = 32,
 ) -> np.ndarray:
     """Motion + appearance Potts MRF (GrabCut-style) from k-means layers.
 
@@ -442,6 +455,12 @@ def _method_graphcut(
     motion per object), plus a colour GMM per group over the video and the
     labels propagated from the previous frame, with GrabCut's contrast-sensitive
     Potts weights, by alpha-expansion.
+
+    Layers that one motion describes are merged first (`_merge_similar_layers`),
+    so the extra clusters split nothing that moves as one. The MRF runs
+    `num_iter` GrabCut iterations (colour models re-fitted to the previous
+    labels); after the first, only pixels within `band` pixels of a boundary
+    may change (banded graph cuts), ``band=None`` relabels every pixel.
     """
     from motion4d.segment.graphcut import (
         alpha_expansion,
@@ -473,7 +492,7 @@ def _method_graphcut(
     homography = group == 0
     nt = len(frames)
     seg = np.where(sub >= 0, group[np.maximum(sub, 0)], -1)
-    for _ in range(int(num_iter)):
+    for it in range(int(num_iter)):
         color = gmm_color_cost(frames, seg, k, rng=rng) if color_weight > 0 else None
         out = np.empty_like(seg)
         for t in range(nt):
@@ -487,12 +506,15 @@ def _method_graphcut(
                 prop = temporal.propagate_labels(out[t - 1], flows[t - 1])
                 cost = cost + temporal_weight * temporal_data_cost(prop, k)
             init = np.where(seg[t] >= 0, seg[t], np.argmin(cost, axis=0))
+            # after the first pass only pixels near the boundaries are relabelled
+            free = _near_boundaries(init, band) if it > 0 and band is not None else None
             res = alpha_expansion(
                 cost,
                 grabcut_weights(frames[t]),
                 smoothness=smoothness,
                 labels=init,
                 max_cycles=max_cycles,
+                free=free,
             )
             out[t] = res.labels
             # each pixel moves to the cheapest layer of its new group
@@ -650,8 +672,16 @@ def _dis_flow(image0: np.ndarray, image1: np.ndarray) -> np.ndarray:
     return dis.calc(g0, g1, None).astype(np.float32)
 
 
-def _method_naive(frames, flows, motion, *, num_layers, rng, threshold=1.0, step=8):
-    """DIS flow, RANSAC homography camera motion, thresholded residual, largest component."""
+def _method_naive(
+    frames, flows, motion, *, num_layers, rng, threshold=3.0, ransac_threshold=1.0, step=8
+):
+    """DIS flow, RANSAC homography camera motion, thresholded residual, largest component.
+
+    `ransac_threshold` (pixels) separates the homography's inliers on a grid of
+    flow samples every `step` pixels; pixels whose flow departs from it by more
+    than `threshold` pixels are moving, and the largest connected moving
+    region is the object.
+    """
     from motion4d.geometry import HomographyModel, ransac
 
     nt, h, w = frames.shape[:3]
@@ -662,7 +692,7 @@ def _method_naive(frames, flows, motion, *, num_layers, rng, threshold=1.0, step
         ys, xs = np.mgrid[0:h:step, 0:w:step]
         src = np.stack([xs.ravel(), ys.ravel()], axis=1).astype(np.float64)
         dst = src + flow[ys.ravel(), xs.ravel()].astype(np.float64)
-        fit = ransac(src, dst, HomographyModel, threshold=threshold, rng=rng)
+        fit = ransac(src, dst, HomographyModel, threshold=ransac_threshold, rng=rng)
         if not fit:
             continue
         res = motion_residuals(flow, np.asarray(fit.model.matrix)[None])[0]
