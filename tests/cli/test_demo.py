@@ -1,3 +1,5 @@
+import re
+
 from motion4d.cli import run
 
 
@@ -12,6 +14,10 @@ def test_demo_runs_and_reports_every_method(tmp_path, capsys):
     assert "occlusion" in text
     assert "dominant motion" in text and "trajectory segmentation" in text and "KLT" in text
     assert "Gaussian splatting" in text
+    iou = float(re.search(r"dense motion segmentation.*?mean\s+IoU (\d\.\d+)", text, re.S)[1])
+    assert iou > 0.8
+    assert len(list((out / "segmentation").glob("labels_*.png"))) == 3
+    assert (out / "segmentation" / "overlay.mp4").is_file()
     assert (out / "input.mp4").is_file() and (out / "flow_00000.flo").is_file()
     assert len(list((out / "ground_truth").glob("*.flo"))) == 2
 

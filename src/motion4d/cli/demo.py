@@ -124,6 +124,30 @@ def _demo_trajectories() -> None:
     )
 
 
+def _demo_segmentation(seq, out: Path) -> None:
+    """Dense motion segmentation of the demo video by the `segment` command, scored."""
+    from motion4d.cli.app import run
+    from motion4d.io import read_image
+    from motion4d.segment.mask_metrics import evaluate_masks
+    from motion4d.segment.video import VIDEO_METHODS
+
+    seg_dir = out / "segmentation"
+    argv = ["segment", str(out / "input.mp4"), "-o", str(seg_dir), "--layers", "4"]
+    start = time.perf_counter()
+    if run(argv) != 0:
+        raise UserError(f"demo step failed: motion4d {' '.join(argv)}")
+    seconds = time.perf_counter() - start
+    png = np.stack([read_image(seg_dir / f"labels_{t:05d}.png") for t in range(len(seq.frames))])
+    codes = np.rint(png * 255).astype(np.int32)  # read_image scales 8 bit to [0, 1]
+    labels = np.where(codes == 255, -1, codes)
+    score = evaluate_masks(seq.masks, labels)
+    console.print(
+        f"dense motion segmentation ({next(iter(VIDEO_METHODS))}, 4 layers, from the encoded "
+        f"input.mp4): mean IoU {score.mean_iou:.3f}, boundary F {score.boundary_f:.3f} against "
+        f"the true layers ({seconds / len(seq.frames):.2f} s / frame) -> {seg_dir}"
+    )
+
+
 def _demo_fourd(out: Path) -> None:
     """A static 3DGS fit on a ray-cast scene, scored on its held-out view."""
     import importlib.util
@@ -187,5 +211,6 @@ def demo_command(
     _demo_geometry(seq, flow0)
     _demo_tracking(seq)
     _demo_trajectories()
+    _demo_segmentation(seq, output)
     _demo_fourd(output)
     console.print(f"outputs in {output}/")
