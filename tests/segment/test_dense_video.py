@@ -69,6 +69,23 @@ def test_band_around_label_boundaries():
     assert not _near_boundaries(np.zeros((5, 5), np.int32), 3).any()
 
 
+def test_multilevel_passes_on_large_frames():
+    # frames longer than 480 px: the first MRF pass runs on the coarse grid, the
+    # second at full resolution near its boundaries; it must agree with running
+    # both passes at full resolution (band=None)
+    h, w = 72, 520
+    layers = [
+        Layer("full", (w / 2, h / 2), (1, 1), velocity=(-2.0, 0.0), texture_seed=4),
+        Layer("ellipse", (0.4 * w, 0.5 * h), (40, 20), velocity=(1.5, 0.5), texture_seed=5),
+    ]
+    seq = make_layered_sequence(height=h, width=w, num_frames=3, layers=layers, rng=0)
+    banded = segment_video(seq.frames, flows=seq.flows, num_layers=2)
+    full = segment_video(seq.frames, flows=seq.flows, num_layers=2, band=None)
+    for res in (banded, full):
+        assert evaluate_masks(seq.masks, res.labels).mean_iou > 0.95
+    assert (banded.labels == full.labels).mean() > 0.99
+
+
 def test_background_with_parallax_stays_background():
     # the background is two surfaces moving differently (a far wall and a near
     # floor, as under a panning camera); the one object moves on its own. With

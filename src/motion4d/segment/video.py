@@ -459,16 +459,12 @@ def _method_graphcut(
     Layers that one motion describes are merged first (`_merge_similar_layers`),
     so the extra clusters split nothing that moves as one. The MRF runs
     `num_iter` GrabCut iterations (colour models re-fitted to the previous
-    labels); after the first, only pixels within `band` pixels of a boundary
-    may change (banded graph cuts), ``band=None`` relabels every pixel.
+    labels) as multilevel banded graph cuts (Lombaert et al., ICCV 2005): on
+    frames longer than 480 pixels the first pass runs on the grid of about 320
+    pixels, and each later pass at full resolution relabels only the pixels
+    within `band` pixels of a boundary; ``band=None`` relabels every pixel at
+    full resolution in every pass.
     """
-    from motion4d.segment.graphcut import (
-        alpha_expansion,
-        gmm_color_cost,
-        grabcut_weights,
-        temporal_data_cost,
-    )
-
     if int(background_layers) != background_layers or background_layers < 1:
         raise ValueError(f"background_layers must be an integer >= 1; got {background_layers!r}")
     # counting and merging layers needs the motions of regions, not every pixel:
@@ -489,39 +485,105 @@ def _method_graphcut(
     if not refine or k < 2:
         return np.where(sub >= 0, group[np.maximum(sub, 0)], -1)
     k = int(group.max()) + 1
-    homography = group == 0
-    nt = len(frames)
+    passes = {
+        "group": group,
+        "num_groups": k,
+        "rng": rng,
+        "smoothness": smoothness,
+        "color_weight": color_weight,
+        "temporal_weight": temporal_weight,
+        "min_sigma": min_sigma,
+        "max_cost": max_cost,
+        "max_cycles": max_cycles,
+    }
     seg = np.where(sub >= 0, group[np.maximum(sub, 0)], -1)
-    for it in range(int(num_iter)):
-        color = gmm_color_cost(frames, seg, k, rng=rng) if color_weight > 0 else None
-        out = np.empty_like(seg)
-        for t in range(nt):
-            layer_cost = _layer_motion_cost(
-                motion[t], sub[t], homography, min_sigma=min_sigma, max_cost=max_cost
-            )
-            cost = np.stack([layer_cost[group == g].min(axis=0) for g in range(k)])
-            if color is not None:
-                cost = cost + color_weight * color[:, t]
-            if t > 0 and temporal_weight > 0:
-                prop = temporal.propagate_labels(out[t - 1], flows[t - 1])
-                cost = cost + temporal_weight * temporal_data_cost(prop, k)
-            init = np.where(seg[t] >= 0, seg[t], np.argmin(cost, axis=0))
-            # after the first pass only pixels near the boundaries are relabelled
-            free = _near_boundaries(init, band) if it > 0 and band is not None else None
-            res = alpha_expansion(
-                cost,
-                grabcut_weights(frames[t]),
-                smoothness=smoothness,
-                labels=init,
-                max_cycles=max_cycles,
-                free=free,
-            )
-            out[t] = res.labels
-            # each pixel moves to the cheapest layer of its new group
-            masked = np.where(group[:, None, None] == out[t][None], layer_cost, np.inf)
-            sub[t] = np.argmin(masked, axis=0)
-        seg = out
+    num_iter = int(num_iter)
+    if num_iter > 0 and stride > 1 and band is not None:
+        # multilevel banded graph cuts: the first pass on the coarse grid, the
+        # others at full resolution near the boundaries it found
+        h, w = frames.shape[1:3]
+        cseg, csub = _grabcut_pass(
+            resize_images(frames, coarse.shape[1:3]),
+            coarse,
+            coarse[:-1] / stride,
+            seg[:, ::stride, ::stride],
+            sub[:, ::stride, ::stride],
+            band=None,
+            **passes,
+        )
+        seg = resize_images(cseg, (h, w), nearest=True)
+        sub = resize_images(csub, (h, w), nearest=True)
+        num_iter -= 1
+        first_band = band
+    else:
+        first_band = None
+    for it in range(num_iter):
+        seg, sub = _grabcut_pass(
+            frames, motion, flows, seg, sub, band=band if it > 0 else first_band, **passes
+        )
     return seg
+
+
+def _grabcut_pass(
+    frames: np.ndarray,
+    motion: np.ndarray,
+    flows: np.ndarray,
+    seg: np.ndarray,
+    sub: np.ndarray,
+    *,
+    group: np.ndarray,
+    num_groups: int,
+    band: int | None,
+    rng: np.random.Generator,
+    smoothness: float,
+    color_weight: float,
+    temporal_weight: float,
+    min_sigma: float,
+    max_cost: float,
+    max_cycles: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One GrabCut iteration of `_method_graphcut` over the video: groups and layers.
+
+    The colour GMMs are fitted to `seg`; every frame is then relabelled by
+    alpha-expansion (only within `band` pixels of the boundaries of `seg` when
+    `band` is given), and each pixel moves to the best layer of its new group.
+    """
+    from motion4d.segment.graphcut import (
+        alpha_expansion,
+        gmm_color_cost,
+        grabcut_weights,
+        temporal_data_cost,
+    )
+
+    k = num_groups
+    homography = group == 0
+    color = gmm_color_cost(frames, seg, k, rng=rng) if color_weight > 0 else None
+    out = np.empty_like(seg)
+    sub = sub.copy()
+    for t in range(len(frames)):
+        layer_cost = _layer_motion_cost(
+            motion[t], sub[t], homography, min_sigma=min_sigma, max_cost=max_cost
+        )
+        cost = np.stack([layer_cost[group == g].min(axis=0) for g in range(k)])
+        if color is not None:
+            cost = cost + color_weight * color[:, t]
+        if t > 0 and temporal_weight > 0:
+            prop = temporal.propagate_labels(out[t - 1], flows[t - 1])
+            cost = cost + temporal_weight * temporal_data_cost(prop, k)
+        init = np.where(seg[t] >= 0, seg[t], np.argmin(cost, axis=0))
+        res = alpha_expansion(
+            cost,
+            grabcut_weights(frames[t]),
+            smoothness=smoothness,
+            labels=init,
+            max_cycles=max_cycles,
+            free=None if band is None else _near_boundaries(init, band),
+        )
+        out[t] = res.labels
+        # each pixel moves to the cheapest layer of its new group
+        masked = np.where(group[:, None, None] == out[t][None], layer_cost, np.inf)
+        sub[t] = np.argmin(masked, axis=0)
+    return out, sub
 
 
 def _method_graphcut_layers(
