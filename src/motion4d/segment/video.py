@@ -436,7 +436,8 @@ def _method_graphcut(
     smoothness: float = 50.0,
     color_weight: float = 1.0,
     temporal_weight: float = 1.0,
-    num_iter: int = 2,
+    num_iter: int = 3,
+    tol: float = 1e-3,
     min_sigma: float = 0.25,
     max_cost: float = 10.0,
     refine: bool = True,
@@ -458,8 +459,9 @@ def _method_graphcut(
 
     Layers that one motion describes are merged first (`_merge_similar_layers`),
     so the extra clusters split nothing that moves as one. The MRF runs
-    `num_iter` GrabCut iterations (colour models re-fitted to the previous
-    labels) as multilevel banded graph cuts (Lombaert et al., ICCV 2005): on
+    GrabCut iterations (colour models re-fitted to the previous labels) until
+    fewer than a fraction `tol` of the pixels change label, at most `num_iter`,
+    as multilevel banded graph cuts (Lombaert et al., ICCV 2005): on
     frames longer than 480 pixels the first pass runs on the grid of about 320
     pixels, and each later pass at full resolution relabels only the pixels
     within `band` pixels of a boundary; ``band=None`` relabels every pixel at
@@ -514,13 +516,16 @@ def _method_graphcut(
         seg = resize_images(cseg, (h, w), nearest=True)
         sub = resize_images(csub, (h, w), nearest=True)
         num_iter -= 1
-        first_band = band
+        first_band, done = band, 1
     else:
-        first_band = None
+        first_band, done = None, 0
     for it in range(num_iter):
+        prev = seg
         seg, sub = _grabcut_pass(
             frames, motion, flows, seg, sub, band=band if it > 0 else first_band, **passes
         )
+        if done + it > 0 and (seg != prev).mean() < tol:
+            break  # converged: GrabCut iterates until the labels settle
     return seg
 
 
