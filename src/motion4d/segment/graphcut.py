@@ -186,9 +186,9 @@ def potts_energy(
     cost = np.asarray(data_cost, np.float64)
     lab = np.asarray(labels)
     flat = lab.ravel()
-    data = np.take_along_axis(cost.reshape(len(cost), -1), flat[None].astype(np.int64), 0).sum()
-    p, q, wgt = _edges(pairwise, smoothness)
-    return float(data + np.sum(wgt * (flat[p] != flat[q])))
+    return _flat_energy(
+        cost.reshape(len(cost), -1), flat.astype(np.int64), *_edges(pairwise, smoothness)
+    )
 
 
 @dataclass(frozen=True)
@@ -326,14 +326,14 @@ def alpha_expansion(
         if free_flat.size != flat.size:
             raise ValueError(f"free must have shape {pairwise.shape}; got {np.shape(free)}")
         full = flat.copy()
+        # the fixed pixels add a constant: energies are reported for the whole labelling
+        offset = _flat_energy(flat_cost, flat, p, q, wgt)
         flat_cost, flat, p, q, wgt, idx = _restrict(flat_cost, flat, p, q, wgt, free_flat)
+        offset -= _flat_energy(flat_cost, flat, p, q, wgt)
 
     def energy(f: np.ndarray) -> float:
-        return float(flat_cost[f, np.arange(f.size)].sum() + np.sum(wgt * (f[p] != f[q])))
+        return _flat_energy(flat_cost, f, p, q, wgt)
 
-    if free is not None:
-        # the fixed pixels add a constant: report energies of the whole labelling
-        offset = potts_energy(cost, lab, pairwise, smoothness=smoothness) - energy(flat)
     current = energy(flat)
     energies = [current]
     cycles = 0
@@ -365,6 +365,12 @@ def alpha_expansion(
     return ExpansionResult(
         flat.reshape(pairwise.shape).astype(np.int32), current + offset, energies, cycles
     )
+
+
+def _flat_energy(cost, labels, p, q, wgt) -> float:
+    """Potts energy of flat `labels` given flat costs (L, N) and the edge list."""
+    data = cost[labels, np.arange(labels.size)].sum()
+    return float(data + np.sum(wgt * (labels[p] != labels[q])))
 
 
 def _restrict(cost, labels, p, q, wgt, free):
