@@ -335,19 +335,11 @@ def _merge_similar_layers(
     and the test repeats until no pair passes, so over-clustering the flow
     splits nothing that moves as one.
     """
-    from motion4d.segment.motion_layers import fit_homography_flow
+    from motion4d.segment.motion_layers import fit_homography_flow, predicted_flow
 
     nt, h, w = motion.shape[:3]
     frames = np.unique(np.linspace(0, nt - 1, min(nt, num_frames)).round().astype(int))
-    ys, xs = np.mgrid[0:h, 0:w]
-    pts = np.stack([xs, ys, np.ones_like(xs)], axis=-1).astype(np.float64)
     out = layers.copy()
-
-    def predicted(model: np.ndarray) -> np.ndarray:
-        q = pts @ model.T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return q[..., :2] / q[..., 2:] - pts[..., :2]
-
     while True:
         ids = [int(i) for i in np.unique(out[out >= 0])]
         fits = {}
@@ -356,7 +348,7 @@ def _merge_similar_layers(
                 mask = out[t] == i
                 model = fit_homography_flow(motion[t], mask) if mask.sum() >= 50 else None
                 if model is not None:
-                    pred = predicted(model)
+                    pred = predicted_flow(model, h, w)
                     r = np.linalg.norm(pred - motion[t], axis=-1)[mask]
                     fits[i, t] = (pred, float(np.nanmedian(r)))
         best, best_margin = None, 0.0
@@ -400,9 +392,8 @@ def _group_layers(layers: np.ndarray, motion: np.ndarray, num_groups: int) -> np
     others, camera-induced layers of the background, all map to group 0.
     """
     num = int(layers.max()) + 1
-    lut = np.zeros(max(num, 1), np.int32)
     if num <= 0:
-        return lut
+        return np.zeros(1, np.int32)
     kept = select_objects(_name_layers(layers), motion, num_groups)
     sel = layers >= 0
     pairs = np.zeros((num, int(kept.max()) + 1), np.int64)
@@ -484,8 +475,9 @@ def _method_graphcut(
     merged = _merge_similar_layers(sub[:, ::stride, ::stride], coarse)
     sub = _apply_merges(sub, sub[:, ::stride, ::stride], merged)
     group = _group_layers(sub, motion, k)
+    seg = np.where(sub >= 0, group[np.maximum(sub, 0)], -1)
     if not refine or k < 2:
-        return np.where(sub >= 0, group[np.maximum(sub, 0)], -1)
+        return seg
     k = int(group.max()) + 1
     passes = {
         "group": group,
@@ -498,7 +490,6 @@ def _method_graphcut(
         "max_cost": max_cost,
         "max_cycles": max_cycles,
     }
-    seg = np.where(sub >= 0, group[np.maximum(sub, 0)], -1)
     num_iter = int(num_iter)
     if num_iter > 0 and stride > 1 and band is not None:
         # multilevel banded graph cuts: the first pass on the coarse grid, the
