@@ -7,9 +7,19 @@ and the received value.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 
-__all__ = ["check_flow", "check_image", "check_image_pair", "check_points", "check_positive"]
+__all__ = [
+    "check_choice",
+    "check_flow",
+    "check_image",
+    "check_image_pair",
+    "check_int",
+    "check_points",
+    "check_positive",
+]
 
 
 def check_image(
@@ -134,4 +144,43 @@ def check_positive(value: float, name: str, *, allow_zero: bool = False) -> floa
     if not np.isfinite(val) or val < 0 or (val == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name} must be finite and {bound}; got {value!r}")
+    return val
+
+
+def check_choice(value: object, choices: Iterable[str], name: str) -> str:
+    """Validate that `value` is one of `choices` (one message for every option).
+
+    Raises
+    ------
+    ValueError
+        ``"unknown NAME 'x' (did you mean 'y'?); choose one of: a, b"``.
+    """
+    from motion4d._registry import unknown_choice_message
+
+    options = list(choices)
+    if not isinstance(value, str) or value not in options:
+        raise ValueError(unknown_choice_message(name, value, options))
+    return value
+
+
+def check_int(
+    value: object, name: str, *, minimum: int | None = None, maximum: int | None = None
+) -> int:
+    """Validate an integer (bools and non-integral floats refused) inside optional bounds.
+
+    Raises
+    ------
+    TypeError
+        If `value` is not an integer.
+    ValueError
+        If it lies outside ``[minimum, maximum]``.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        if not (isinstance(value, float | np.floating) and float(value).is_integer()):
+            raise TypeError(f"{name} must be an integer; got {value!r}")
+    val = int(value)  # type: ignore[arg-type]
+    if minimum is not None and val < minimum:
+        raise ValueError(f"{name} must be >= {minimum}; got {val}")
+    if maximum is not None and val > maximum:
+        raise ValueError(f"{name} must be <= {maximum}; got {val}")
     return val

@@ -7,7 +7,7 @@ arguments, call the public library API and print or write results.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import TypeVar
 
@@ -29,6 +29,7 @@ __all__ = [
     "console",
     "err_console",
     "fail",
+    "print_methods",
     "progress_iter",
 ]
 
@@ -66,6 +67,23 @@ def check_output_dir(path: Path) -> Path:
     if not parent.is_dir():
         raise UserError(f"output directory's parent does not exist: {str(parent)!r}")
     return path
+
+
+def print_methods(registry: Mapping[str, object]) -> None:
+    """Print a registry's methods for ``--list-methods``: ``name  summary``, default first.
+
+    Every command lists methods through this one function, so the listing looks the same
+    everywhere.
+    """
+    from motion4d._registry import Registry
+
+    if isinstance(registry, Registry):
+        rows = registry.summaries()
+    else:
+        rows = [(name, getattr(m, "summary", "")) for name, m in registry.items()]
+    width = max((len(n) for n, _ in rows), default=0)
+    for name, summary in rows:
+        typer.echo(f"{name:<{width}}  {summary}".rstrip())
 
 
 def progress_iter(items: Iterable[T], *, description: str, total: int | None = None) -> Iterator[T]:
