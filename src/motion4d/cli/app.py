@@ -105,14 +105,59 @@ def progress_iter(items: Iterable[T], *, description: str, total: int | None = N
             progress.advance(task)
 
 
+_PACKAGE_DIR = Path(__file__).resolve().parent.parent
+
+
+def is_user_error(err: BaseException) -> bool:
+    """Whether `err` reports a problem with the user's input rather than a bug of ours.
+
+    The library's convention is that public functions validate their inputs and raise
+    ``ValueError`` / ``TypeError`` with a message naming the problem. So a ``ValueError`` or
+    ``TypeError`` counts as a user error when motion4d itself raised it (the innermost frame of
+    its traceback lies in the motion4d package); the same exception raised deep inside numpy,
+    OpenCV or torch means our code let bad data through or has a bug. Missing files and
+    permission problems are always user errors.
+    """
+    if isinstance(err, UserError | FileNotFoundError | IsADirectoryError | PermissionError):
+        return True
+    if not isinstance(err, ValueError | TypeError):
+        return False
+    tb = err.__traceback__
+    if tb is None:
+        return True
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    try:
+        Path(tb.tb_frame.f_code.co_filename).resolve().relative_to(_PACKAGE_DIR)
+    except ValueError:
+        return False
+    return True
+
+
+def _report_bug(err: BaseException) -> None:
+    """Print a short traceback (the innermost frames) for an unexpected exception."""
+    import traceback
+
+    frames = traceback.extract_tb(err.__traceback__)[-4:]
+    err_console.print(
+        "[red]internal error[/red] (a bug in motion4d, please report it):", highlight=False
+    )
+    for line in traceback.format_list(frames):
+        err_console.print(line.rstrip(), highlight=False, markup=False, soft_wrap=True)
+    err_console.print(f"{type(err).__name__}: {err}", highlight=False, markup=False)
+
+
 def run(argv: list[str] | None = None) -> int:
-    """Run the CLI; user errors become one line on stderr and exit code 2."""
+    """Run the CLI.
+
+    Returns
+    -------
+    int
+        0 on success; 2 for a user error (bad input, bad option), reported as one line on
+        stderr; 1 for a bug of ours, reported with a short traceback; 130 on Ctrl-C.
+    """
     try:
         app(args=argv, standalone_mode=False)
-    except (ValueError, TypeError, FileNotFoundError, IsADirectoryError, PermissionError) as err:
-        msg = str(err).splitlines()[0] if str(err) else type(err).__name__
-        err_console.print(f"[red]error:[/red] {msg}", highlight=False, soft_wrap=True)
-        return 2
     except KeyboardInterrupt:
         err_console.print("interrupted")
         return 130
@@ -125,5 +170,10 @@ def run(argv: list[str] | None = None) -> int:
             return int(err.exit_code)
         if type(err).__name__ == "Abort":
             return 1
-        raise
+        if is_user_error(err):
+            msg = str(err).splitlines()[0] if str(err) else type(err).__name__
+            err_console.print(f"[red]error:[/red] {msg}", highlight=False, soft_wrap=True)
+            return 2
+        _report_bug(err)
+        return 1
     return 0
