@@ -20,7 +20,7 @@ def probe_app(monkeypatch):
         if kind == "value":
             check_int(1, "frames", minimum=2)  # the library's own validation
         if kind == "missing":
-            open("/nonexistent/motion4d/file.flo")  # noqa: SIM115
+            open("/nonexistent/motion4d/file.flo")
         if kind == "numpy":
             np.zeros((2, 2)) @ np.zeros((3, 3))  # ValueError raised inside numpy: a bug
         if kind == "type":
