@@ -4,7 +4,8 @@ Each capability registers its sub-command in its own module; importing them
 here puts them on the shared typer `app`.
 """
 
-from motion4d.cli import demo as _demo  # noqa: F401  (registers commands)
+from motion4d.cli import batch as _batch  # noqa: F401  (registers commands)
+from motion4d.cli import demo as _demo  # noqa: F401
 from motion4d.cli import flow as _flow  # noqa: F401
 from motion4d.cli import fourd as _fourd  # noqa: F401
 from motion4d.cli import geometry as _geometry  # noqa: F401
