@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DATA ?= ../shared/data
 
-.PHONY: demo test bench lint install clean
+.PHONY: demo test bench lint install clean chromium
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -23,7 +23,14 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/motion4d demo -o demo_out
 
-test: $(STAMP)
+# The report's browser tests need Chromium: installed from Debian when we are root and it is
+# missing (the tests skip cleanly where it cannot be installed).
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null \
+	  && (apt-get update -qq && apt-get install -y -qq chromium) >/dev/null 2>&1 \
+	  || echo "chromium not installed: the browser tests will skip"; }
+
+test: $(STAMP) chromium
 	$(BIN)/python -m pytest -q
 
 # Each benchmark prints a markdown table; copies land in bench_out/ (see benchmarks/RESULTS.md).

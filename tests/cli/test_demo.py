@@ -20,6 +20,10 @@ def test_demo_runs_and_reports_every_method(tmp_path, capsys):
     assert (out / "segmentation" / "overlay.mp4").is_file()
     assert (out / "input.mp4").is_file() and (out / "flow_00000.flo").is_file()
     assert len(list((out / "ground_truth").glob("*.flo"))) == 2
+    report = out / "report.html"
+    assert f"report of this run: {report.resolve()}" in text.replace("\n", "")
+    page = report.read_text()
+    assert "<h2>optical flow</h2>" in page and "<h2>motion segments</h2>" in page
 
 
 def test_demo_rejects_bad_frames(tmp_path, capsys):

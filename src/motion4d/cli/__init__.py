@@ -9,6 +9,7 @@ from motion4d.cli import demo as _demo  # noqa: F401
 from motion4d.cli import flow as _flow  # noqa: F401
 from motion4d.cli import fourd as _fourd  # noqa: F401
 from motion4d.cli import geometry as _geometry  # noqa: F401
+from motion4d.cli import report as _report  # noqa: F401
 from motion4d.cli import segment as _segment  # noqa: F401
 from motion4d.cli import segment_tracks as _segment_tracks  # noqa: F401
 from motion4d.cli import track as _track  # noqa: F401

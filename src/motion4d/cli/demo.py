@@ -180,6 +180,19 @@ def _demo_fourd(out: Path) -> None:
     )
 
 
+def _demo_report(out: Path) -> None:
+    """The HTML report of the demo's own outputs."""
+    import importlib.util
+
+    if importlib.util.find_spec("plotly") is None:
+        console.print("report: skipped (plotly is not installed; motion4d[report])")
+        return
+    from motion4d.report import build_report
+
+    path = build_report(out, out / "report.html")
+    console.print(f"report of this run: {path.resolve()}", highlight=False)
+
+
 @app.command("demo")
 def demo_command(
     output: Annotated[
@@ -213,4 +226,5 @@ def demo_command(
     _demo_trajectories()
     _demo_segmentation(seq, output)
     _demo_fourd(output)
+    _demo_report(output)
     console.print(f"outputs in {output}/")
