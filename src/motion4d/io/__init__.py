@@ -4,6 +4,7 @@ Video, image and flow I/O import OpenCV / PyAV only when called; nothing here im
 """
 
 from motion4d.io.atomic import atomic_path, check_output_path
+from motion4d.io.disparity import read_disparity, read_pfm, write_pfm
 from motion4d.io.flo import (
     read_flo,
     read_flow,
@@ -43,6 +44,7 @@ __all__ = [
     "find_transforms",
     "fit_size",
     "load_split_images",
+    "read_disparity",
     "read_flo",
     "read_flow",
     "read_frames",
@@ -50,6 +52,7 @@ __all__ = [
     "read_hopkins",
     "read_image",
     "read_kitti_flow",
+    "read_pfm",
     "read_trajectories",
     "read_transforms",
     "resize_images",
@@ -58,5 +61,6 @@ __all__ = [
     "write_gaussian_ply",
     "write_image",
     "write_kitti_flow",
+    "write_pfm",
     "write_transforms",
 ]
