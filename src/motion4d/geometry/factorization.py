@@ -16,6 +16,10 @@ References
    Orthography: a Factorization Method", IJCV 9(2), 1992.
 .. [2] J. Costeira and T. Kanade, "A Multibody Factorization Method for
    Independently Moving Objects", IJCV 29(3), 1998.
+.. [3] A. M. Buchanan and A. W. Fitzgibbon, "Damped Newton Algorithms for Matrix
+   Factorization with Missing Data", CVPR 2005 (alternation / ALS baseline).
+.. [4] H.-Y. Shum, K. Ikeuchi and R. Reddy, "Principal Component Analysis with
+   Missing Data and its Application to Polyhedral Object Modeling", TPAMI 17(9), 1995.
 """
 
 from __future__ import annotations
@@ -27,7 +31,9 @@ import numpy as np
 __all__ = [
     "Factorization",
     "affine_factorization",
+    "affine_sfm",
     "costeira_kanade",
+    "missing_data_factorization",
     "shape_interaction_matrix",
     "tomasi_kanade",
 ]
@@ -317,3 +323,215 @@ def costeira_kanade(
         labels[order[start:stop]] = g
         start = stop
     return labels, q
+
+
+def _check_w_missing(w: object) -> tuple[np.ndarray, np.ndarray]:
+    """(2F, N) matrix with NaN for missing entries; x and y of a point vanish together."""
+    arr = np.asarray(w)
+    if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
+        raise TypeError(f"W must be a numeric (2F, N) array; got dtype {arr.dtype}")
+    arr = arr.astype(np.float64)
+    if arr.ndim != 2 or arr.shape[0] < 2 or arr.shape[0] % 2:
+        raise ValueError(f"W must have shape (2F, N); got {arr.shape}")
+    if np.isinf(arr).any():
+        raise ValueError("W has infinite entries (mark missing entries with NaN)")
+    known = np.isfinite(arr)
+    pair = known[0::2] & known[1::2]
+    if (known[0::2] != known[1::2]).any():
+        raise ValueError("W has points with one coordinate missing (x and y go together)")
+    if (pair.sum(axis=0) < 2).any():
+        raise ValueError("every point must be seen in at least 2 frames")
+    return arr, known
+
+
+def missing_data_factorization(
+    w: np.ndarray,
+    *,
+    rank: int = 4,
+    num_iter: int = 500,
+    tol: float = 1e-12,
+    damping: float = 1e-9,
+    method: str = "damped-newton",
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Rank-r factorization W ~ M S of a matrix with missing entries (NaN).
+
+    Alternating least squares [3]_ [4]_: with M fixed each column of S solves a small
+    least-squares problem on its observed rows, with S fixed each row of M on its
+    observed columns; the cost sum over observed entries of (W - M S)^2 decreases
+    monotonically. Initialised from the SVD of W with missing entries filled by the
+    row means. A tiny ridge `damping` keeps the per-row systems well posed. ALS is
+    known to crawl along flat valleys ([3]_), so ``method="damped-newton"`` follows
+    a few alternations with a joint Levenberg-Marquardt-type minimisation over (M, S)
+    (scipy's trust-region least squares with the sparse analytic Jacobian), the damped
+    Newton family that [3]_ found to converge where alternation stalls.
+
+    Parameters
+    ----------
+    w : ndarray of shape (m, n)
+        Matrix with NaN at missing entries.
+    rank : int, default 4
+        Rank r (4 for an affine camera with translation).
+    num_iter : int, default 500
+        Maximum number of alternations.
+    tol : float, default 1e-12
+        Stop when the relative decrease of the cost is below this.
+    damping : float, default 1e-9
+        Ridge added to the normal equations, relative to their trace.
+    method : {"damped-newton", "als"}, default "damped-newton"
+        Joint refinement after 20 alternations, or alternation only.
+
+    Returns
+    -------
+    m : ndarray of shape (m, r)
+    s : ndarray of shape (r, n)
+    rms : float
+        RMS residual over the observed entries.
+    """
+    from motion4d._validate import check_choice
+
+    check_choice(method, ("damped-newton", "als"), "method")
+    a = np.asarray(w, dtype=np.float64)
+    known = np.isfinite(a)
+    r = int(rank)
+    if not 1 <= r <= min(a.shape):
+        raise ValueError(f"rank must be in [1, {min(a.shape)}]; got {rank}")
+    filled = np.where(known, a, np.nanmean(np.where(known, a, np.nan), axis=1, keepdims=True))
+    u, sv, vt = np.linalg.svd(filled, full_matrices=False)
+    m = u[:, :r] * np.sqrt(sv[:r])
+    s = np.sqrt(sv[:r])[:, None] * vt[:r]
+    z = np.where(known, a, 0.0)
+    kf = known.astype(np.float64)
+    prev = np.inf
+    eye = np.eye(r)
+    n_alt = int(num_iter) if method == "als" else min(20, int(num_iter))
+    for _ in range(n_alt):
+        # S given M: for each column j, (M_o^T M_o) s_j = M_o^T w_o
+        g = np.einsum("ij,ik,il->jkl", kf, m, m)  # (n, r, r)
+        b = (m.T @ z).T  # (n, r)
+        g += damping * np.trace(g, axis1=1, axis2=2)[:, None, None] * eye + 1e-300 * eye
+        s = np.linalg.solve(g, b[..., None])[..., 0].T
+        g = np.einsum("ij,kj,lj->ikl", kf, s, s)  # (m, r, r)
+        b = z @ s.T
+        g += damping * np.trace(g, axis1=1, axis2=2)[:, None, None] * eye + 1e-300 * eye
+        m = np.linalg.solve(g, b[..., None])[..., 0]
+        cost = float(np.sum((known * (z - m @ s)) ** 2))
+        if prev - cost <= tol * max(prev, 1e-300) or cost <= 1e-28 * max(1.0, float(np.sum(z**2))):
+            prev = cost
+            break
+        prev = cost
+    if method == "damped-newton" and prev > 1e-28 * max(1.0, float(np.sum(z**2))):
+        m, s, prev = _joint_refine(z, known, m, s, int(num_iter))
+    rms = float(np.sqrt(prev / max(int(known.sum()), 1)))
+    return m, s, rms
+
+
+def _joint_refine(
+    z: np.ndarray, known: np.ndarray, m: np.ndarray, s: np.ndarray, max_nfev: int
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Minimise sum over observed (i, j) of (w_ij - m_i . s_j)^2 jointly (sparse Jacobian)."""
+    from scipy import sparse
+    from scipy.optimize import least_squares
+
+    rows, cols = np.nonzero(known)
+    mm, r = m.shape
+    n = s.shape[1]
+    target = z[rows, cols]
+    k = len(rows)
+    obs = np.repeat(np.arange(k), 2 * r)
+    idx_m = rows[:, None] * r + np.arange(r)[None, :]
+    idx_s = mm * r + cols[:, None] * r + np.arange(r)[None, :]
+    jcols = np.concatenate([idx_m, idx_s], axis=1).ravel()
+
+    def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return x[: mm * r].reshape(mm, r), x[mm * r :].reshape(n, r)
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        mi, sj = unpack(x)
+        return np.einsum("kr,kr->k", mi[rows], sj[cols]) - target
+
+    def jac(x: np.ndarray) -> sparse.csr_matrix:
+        mi, sj = unpack(x)
+        vals = np.concatenate([sj[cols], mi[rows]], axis=1).ravel()
+        return sparse.csr_matrix((vals, (obs, jcols)), shape=(k, (mm + n) * r))
+
+    x0 = np.concatenate([m.ravel(), s.T.ravel()])
+    sol = least_squares(
+        fun, x0, jac=jac, method="trf", tr_solver="lsmr", x_scale="jac",
+        max_nfev=max(10, max_nfev), ftol=1e-15, xtol=1e-15, gtol=1e-15,
+    )  # fmt: skip
+    mi, sj = unpack(sol.x)
+    return mi, sj.T, float(np.sum(sol.fun**2))
+
+
+def _split_translation(m4: np.ndarray, s4: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Turn a rank-4 fit M4 S4 into A X + t with a homogeneous last shape row of ones.
+
+    Finds c with c^T S4 = 1^T (least squares) and an invertible G whose last row is c^T;
+    G S4 = [X; 1] and M4 G^-1 = [A | t].
+    """
+    c, *_ = np.linalg.lstsq(s4.T, np.ones(s4.shape[1]), rcond=None)
+    _, _, vt = np.linalg.svd(c[None, :])
+    g = np.vstack([vt[1:], c])  # rows 0..2 span the complement of c
+    sh = g @ s4
+    mg = m4 @ np.linalg.inv(g)
+    return mg[:, :3], sh[:3], mg[:, 3]
+
+
+def affine_sfm(
+    w: np.ndarray,
+    *,
+    camera: str = "orthographic",
+    num_iter: int = 500,
+) -> Factorization:
+    """Affine structure from motion keeping translation (rank 4), with missing data.
+
+    The uncentered W = [A | t] [X; 1] has rank 4; with tracks that come and go the row
+    means are not the centroid's trajectory, so the translation is kept in the rank-4
+    model: complete W is factored by SVD, incomplete W (NaN entries) by
+    `missing_data_factorization`. The fit is then split into cameras A, translations t
+    and points X (`_split_translation`), and for ``camera="orthographic"`` upgraded to
+    Euclidean with the Tomasi-Kanade metric constraints [1]_.
+
+    Parameters
+    ----------
+    w : ndarray of shape (2F, N)
+        Measurements (rows x1, y1, x2, y2, ...), NaN where a point is not seen.
+    camera : {"orthographic", "affine"}, default "orthographic"
+        "affine" stops at the affine reconstruction.
+    num_iter : int, default 500
+        Alternations of the missing-data solver.
+
+    Returns
+    -------
+    Factorization
+        motion (2F, 3), shape (3, N), translation (2F,), residual = RMS over the
+        observed entries. Falsy with a message when the metric upgrade failed.
+
+    Raises
+    ------
+    ValueError
+        If `w` has the wrong shape, infinite entries, half-missing points, points seen
+        in fewer than 2 frames, or `camera` is unknown.
+    """
+    from motion4d._validate import check_choice
+
+    check_choice(camera, ("orthographic", "affine"), "camera")
+    arr, known = _check_w_missing(w)
+    if min(arr.shape) < 4:
+        raise ValueError(f"W must be at least 4 x 4 for a rank-4 fit; got {arr.shape}")
+    if known.all():
+        u, sv, vt = np.linalg.svd(arr, full_matrices=False)
+        m4, s4 = u[:, :4] * np.sqrt(sv[:4]), np.sqrt(sv[:4])[:, None] * vt[:4]
+    else:
+        m4, s4, _ = missing_data_factorization(arr, rank=4, num_iter=num_iter)
+        sv = np.linalg.svd(m4 @ s4, compute_uv=False)
+    a, x, t = _split_translation(m4, s4)
+    msg = ""
+    metric = False
+    if camera == "orthographic":
+        q, msg = _metric_upgrade(a) if a.shape[0] >= 4 else (None, "metric upgrade needs 2 frames")
+        if q is not None:
+            a, x, metric = a @ q, np.linalg.solve(q, x), True
+    res = np.where(known, arr - (a @ x + t[:, None]), 0.0)
+    rms = float(np.sqrt(np.sum(res**2) / known.sum()))
+    return Factorization(a, x, t, rms, sv, metric, msg)
