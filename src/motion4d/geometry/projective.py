@@ -198,7 +198,7 @@ class BundleResult:
 def _sparsity(
     cam_idx: np.ndarray, pt_idx: np.ndarray, n_cam: int, cp: int, pp: int, n_pt: int
 ) -> sparse.lil_matrix:
-    """Jacobian structure: observation k depends on its camera's cp and its point's pp parameters."""
+    """Jacobian structure: observation k uses cp camera and pp point columns."""
     k = len(cam_idx)
     rows = np.repeat(np.arange(2 * k), cp + pp)
     cols = np.concatenate(
@@ -219,7 +219,7 @@ def _check_observations(
     uv = np.asarray(points2d, dtype=np.float64)
     if uv.shape != (len(ci), 2) or len(pi) != len(ci) or len(ci) == 0:
         raise ValueError(
-            f"observations must be K indices and (K, 2) points; got {len(ci)}, {len(pi)}, {uv.shape}"
+            f"need K indices and (K, 2) points; got {len(ci)}, {len(pi)}, {uv.shape}"
         )
     if not np.isfinite(uv).all():
         raise ValueError("points2d has non-finite values")
