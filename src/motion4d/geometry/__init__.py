@@ -1,4 +1,4 @@
-"""Geometry: cameras, rotations, 2D motion models, robust estimation and two-view geometry.
+"""Geometry: cameras, rotations, motion models, robust estimation, two-view, factorization, stereo.
 
 Everything is numpy float64. The 2D motion models (`TranslationModel` ...
 `HomographyModel`) and `FundamentalModel` share one protocol, so `ransac`,
@@ -23,10 +23,17 @@ from motion4d.geometry.camera import (
     project,
     undistort_points,
 )
+from motion4d.geometry.disparity_metrics import (
+    DisparityErrors,
+    disparity_errors,
+    nonoccluded_mask,
+)
 from motion4d.geometry.factorization import (
     Factorization,
     affine_factorization,
+    affine_sfm,
     costeira_kanade,
+    missing_data_factorization,
     shape_interaction_matrix,
     tomasi_kanade,
 )
@@ -40,6 +47,25 @@ from motion4d.geometry.motion_models import (
     SimilarityModel,
     TranslationModel,
     get_model,
+)
+from motion4d.geometry.multibody import Joint, multibody_sfm, recover_joint
+from motion4d.geometry.nonrigid import (
+    NonRigidFactorization,
+    nonrigid_factorization,
+    select_num_bases,
+)
+from motion4d.geometry.projective import (
+    BundleResult,
+    ProjectiveFactorization,
+    bundle_adjust,
+    refine_projective,
+    sturm_triggs,
+)
+from motion4d.geometry.rectify import (
+    Rectification,
+    rectify_calibrated,
+    rectify_uncalibrated,
+    warp_homography,
 )
 from motion4d.geometry.robust import (
     MultiModelResult,
@@ -80,6 +106,14 @@ from motion4d.geometry.rotations import (
     so3_log,
     vee,
 )
+from motion4d.geometry.stereo import (
+    STEREO_METHODS,
+    SGMParams,
+    block_matching,
+    compute_disparity,
+    disparity_to_depth,
+    semi_global_matching,
+)
 from motion4d.geometry.twoview import (
     EssentialResult,
     FundamentalModel,
@@ -94,29 +128,43 @@ from motion4d.geometry.twoview import (
 __all__ = [
     "MODELS",
     "OPENCV_TO_OPENGL",
+    "STEREO_METHODS",
     "AffineModel",
+    "BundleResult",
+    "DisparityErrors",
     "EssentialResult",
     "EuclideanModel",
     "Factorization",
     "FailedEstimation",
     "FundamentalModel",
     "HomographyModel",
+    "Joint",
     "MotionModel",
     "MultiModelResult",
+    "NonRigidFactorization",
+    "ProjectiveFactorization",
     "RansacResult",
+    "Rectification",
+    "SGMParams",
     "SimilarityModel",
     "TranslationModel",
     "adaptive_num_iterations",
     "affine_factorization",
+    "affine_sfm",
     "average_rotations",
     "axis_angle_to_matrix",
     "backproject",
+    "block_matching",
+    "bundle_adjust",
     "camera_center",
     "camera_from_c2w",
     "camera_to_c2w",
+    "compute_disparity",
     "costeira_kanade",
     "decompose_essential",
     "denormalize_points",
+    "disparity_errors",
+    "disparity_to_depth",
     "distort_points",
     "dq_blend",
     "dq_conjugate",
@@ -134,6 +182,10 @@ __all__ = [
     "look_at",
     "matrix_to_axis_angle",
     "matrix_to_quat",
+    "missing_data_factorization",
+    "multibody_sfm",
+    "nonoccluded_mask",
+    "nonrigid_factorization",
     "normalize_points",
     "opencv_to_opengl",
     "opengl_to_opencv",
@@ -147,7 +199,11 @@ __all__ = [
     "quat_to_matrix",
     "quat_to_rotvec",
     "ransac",
+    "recover_joint",
     "recover_pose",
+    "rectify_calibrated",
+    "rectify_uncalibrated",
+    "refine_projective",
     "rigid_apply",
     "rigid_compose",
     "rigid_from_matrix",
@@ -155,14 +211,18 @@ __all__ = [
     "rotvec_to_quat",
     "se3_exp",
     "se3_log",
+    "select_num_bases",
+    "semi_global_matching",
     "sequential_ransac",
     "shape_interaction_matrix",
     "skew",
     "so3_exp",
     "so3_log",
+    "sturm_triggs",
     "tomasi_kanade",
     "triangulate_dlt",
     "triangulate_midpoint",
     "undistort_points",
     "vee",
+    "warp_homography",
 ]

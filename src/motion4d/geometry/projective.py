@@ -218,9 +218,7 @@ def _check_observations(
     pi = np.asarray(point_indices, dtype=np.int64).ravel()
     uv = np.asarray(points2d, dtype=np.float64)
     if uv.shape != (len(ci), 2) or len(pi) != len(ci) or len(ci) == 0:
-        raise ValueError(
-            f"need K indices and (K, 2) points; got {len(ci)}, {len(pi)}, {uv.shape}"
-        )
+        raise ValueError(f"need K indices and (K, 2) points; got {len(ci)}, {len(pi)}, {uv.shape}")
     if not np.isfinite(uv).all():
         raise ValueError("points2d has non-finite values")
     if ci.min() < 0 or ci.max() >= n_cam or pi.min() < 0 or pi.max() >= n_pt:

@@ -26,7 +26,6 @@ from scipy import ndimage
 
 from motion4d._registry import Registry
 from motion4d._validate import check_choice, check_int, check_positive
-from motion4d.geometry import _stereo_numba as _k
 
 __all__ = [
     "STEREO_METHODS",
@@ -43,6 +42,13 @@ __all__ = [
 
 #: The 8 SGM path directions (dy, dx).
 PATHS_8 = ((0, 1), (0, -1), (1, 0), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))
+
+
+def _kern():
+    """The numba kernels, imported on first use (``import motion4d`` stays numba-free)."""
+    from motion4d.geometry import _stereo_numba
+
+    return _stereo_numba
 
 
 def _gray(image: np.ndarray) -> np.ndarray:
@@ -126,15 +132,15 @@ def matching_cost(
     """
     check_choice(cost, ("census", "bt"), "cost")
     if cost == "bt":
-        return _k.bt_cost(left, right, int(max_disparity))
+        return _kern().bt_cost(left, right, int(max_disparity))
     wy, wx = (int(v) for v in census_window)
     if wy % 2 == 0 or wx % 2 == 0 or wy * wx - 1 > 64 or wy < 1 or wx < 1:
         raise ValueError(
             f"census_window must be odd sizes with at most 65 pixels; got {census_window}"
         )
-    cl = _k.census_transform(left, wy // 2, wx // 2)
-    cr = _k.census_transform(right, wy // 2, wx // 2)
-    return _k.census_cost(cl, cr, int(max_disparity))
+    cl = _kern().census_transform(left, wy // 2, wx // 2)
+    cr = _kern().census_transform(right, wy // 2, wx // 2)
+    return _kern().census_cost(cl, cr, int(max_disparity))
 
 
 def sgm_aggregate(
@@ -169,7 +175,7 @@ def sgm_aggregate(
     total = np.zeros_like(cost)
     buf = np.empty_like(cost)
     for dy, dx in paths:
-        _k.aggregate_path(
+        _kern().aggregate_path(
             cost,
             guide,
             int(dy),
@@ -219,12 +225,12 @@ def refine_disparity(
     """
     db, dm = left_disparity, right_disparity
     if median:
-        db, dm = _k.median3x3(db), _k.median3x3(dm)
-    out, kind = _k.left_right_check(db, dm, np.float32(lr_max_difference))
+        db, dm = _kern().median3x3(db), _kern().median3x3(dm)
+    out, kind = _kern().left_right_check(db, dm, np.float32(lr_max_difference))
     if speckle_size > 0:
-        out = _k.remove_speckles(out, kind, int(speckle_size), np.float32(speckle_range))
+        out = _kern().remove_speckles(out, kind, int(speckle_size), np.float32(speckle_range))
     if fill_holes:
-        out = _k.fill_invalid(out, kind)
+        out = _kern().fill_invalid(out, kind)
     return out
 
 
@@ -333,7 +339,7 @@ def semi_global_matching(
         raise ValueError(f"uniqueness must be in [0, 1); got {p.uniqueness}")
     cost = matching_cost(gl, gr, max_disparity, cost=p.cost, census_window=p.census_window)
     total = sgm_aggregate(cost, gl, p1=p.p1, p2=p.p2, adaptive_p2=p.adaptive_p2)
-    dl, dr = _k.winner_take_all(total, np.float32(p.uniqueness), bool(p.subpixel))
+    dl, dr = _kern().winner_take_all(total, np.float32(p.uniqueness), bool(p.subpixel))
     return refine_disparity(
         dl,
         dr,
@@ -387,7 +393,7 @@ def block_matching(
         shifted = np.concatenate([np.repeat(gr[:, :1], d, axis=1), gr[:, : w - d]], axis=1)
         cost[..., d] = np.abs(gl - shifted)
     cost = ndimage.uniform_filter(cost, size=(win, win, 1), mode="nearest").astype(np.float32)
-    dl, dr = _k.winner_take_all(np.ascontiguousarray(cost), np.float32(uniqueness), True)
+    dl, dr = _kern().winner_take_all(np.ascontiguousarray(cost), np.float32(uniqueness), True)
     return refine_disparity(
         dl,
         dr,
