@@ -32,6 +32,11 @@ __all__ = [
 ]
 
 
+#: LSMR tolerances of the trust-region steps: the defaults leave the steps so inexact that
+#: robust losses stall far from the minimum.
+_LSMR = {"atol": 1e-14, "btol": 1e-14}
+
+
 @dataclass(frozen=True)
 class ProjectiveFactorization:
     """Projective cameras and points with x_fp ~ P_f X_p (up to a 4 x 4 homography).
@@ -211,6 +216,17 @@ def _sparsity(
     )
 
 
+def _rotate(rotvec: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Rodrigues' rotation of each row of `x` by the matching row of `rotvec`, vectorised."""
+    theta = np.linalg.norm(rotvec, axis=1, keepdims=True)
+    small = theta < 1e-12
+    k = np.where(small, 0.0, rotvec / np.where(small, 1.0, theta))
+    c, s = np.cos(theta), np.sin(theta)
+    kx = np.cross(k, x)
+    out = x * c + kx * s + k * np.sum(k * x, axis=1, keepdims=True) * (1 - c)
+    return np.where(small, x + np.cross(rotvec, x), out)
+
+
 def _check_observations(
     camera_indices: object, point_indices: object, points2d: object, n_cam: int, n_pt: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -244,8 +260,8 @@ def bundle_adjust(
     translations and points with `scipy.optimize.least_squares` (trust-region
     reflective, LSMR on the sparse Jacobian whose structure -- 6 camera and 3 point
     columns per observation -- is given, finite differences grouped by it). Intrinsics
-    are fixed. The first camera stays fixed when `fix_first` (the gauge is then
-    removed up to scale).
+    are fixed. With `fix_first` the gauge is fixed: the first camera and the largest
+    component of the second camera's translation relative to it (the scale).
 
     Parameters
     ----------
@@ -262,7 +278,7 @@ def bundle_adjust(
     loss_scale : float, default 1.0
         Inlier scale of the loss in pixels.
     fix_first : bool, default True
-        Keep the first camera fixed.
+        Fix the gauge (first camera, and the scale through the second camera).
     max_evaluations : int, default 200
         Residual evaluations allowed.
 
@@ -279,34 +295,38 @@ def bundle_adjust(
     ci, pi, uv = _check_observations(camera_indices, point_indices, points2d, len(cams), len(x3))
     ks = np.stack([c.K for c in cams])
     n_cam, n_pt = len(cams), len(x3)
-    free = np.arange(1 if fix_first else 0, n_cam)
     cam0 = np.concatenate([np.concatenate([so3_log(c.R), c.t]) for c in cams]).reshape(n_cam, 6)
+    free_mask = np.ones((n_cam, 6), dtype=bool)
+    if fix_first:
+        # gauge: camera 0 fixed, and the scale by the largest component of camera 1's
+        # translation relative to camera 0 (t_1 - R_1 R_0^T t_0 scales with the scene)
+        free_mask[0] = False
+        if n_cam > 1:
+            rel = cams[1].t - cams[1].R @ cams[0].R.T @ cams[0].t
+            free_mask[1, 3 + int(np.argmax(np.abs(rel)))] = False
+    free_idx = np.flatnonzero(free_mask)
+    n_free = len(free_idx)
 
     def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         cp = cam0.copy()
-        cp[free] = x[: 6 * len(free)].reshape(-1, 6)
-        return cp, x[6 * len(free) :].reshape(n_pt, 3)
+        cp.flat[free_idx] = x[:n_free]
+        return cp, x[n_free:].reshape(n_pt, 3)
 
     def residual(x: np.ndarray) -> np.ndarray:
         cp, xp = unpack(x)
-        rot = np.stack([so3_exp(v) for v in cp[:, :3]])
-        pc = np.einsum("kij,kj->ki", rot[ci], xp[pi]) + cp[ci, 3:]
+        pc = _rotate(cp[ci, :3], xp[pi]) + cp[ci, 3:]
         q = np.einsum("kij,kj->ki", ks[ci], pc)
         return (q[:, :2] / q[:, 2:3] - uv).ravel()
 
-    remap = np.full(n_cam, -1)
-    remap[free] = np.arange(len(free))
-    obs_free = remap[ci] >= 0
-    sp = _sparsity(np.where(obs_free, remap[ci], 0), pi, len(free), 6, 3, n_pt).tolil()
-    if not obs_free.all():  # observations of the fixed camera depend on no camera column
-        rows = np.nonzero(np.repeat(~obs_free, 2))[0]
-        sp[rows, : 6 * len(free)] = 0
-    x0 = np.concatenate([cam0[free].ravel(), x3.ravel()])
+    full = _sparsity(ci, pi, n_cam, 6, 3, n_pt).tocsc()
+    keep = np.concatenate([free_idx, 6 * n_cam + np.arange(3 * n_pt)])
+    sp = full[:, keep].tocsr()
+    x0 = np.concatenate([cam0.ravel()[free_idx], x3.ravel()])
     before = float(np.sqrt(np.mean(residual(x0) ** 2)))
     sol = least_squares(
-        residual, x0, jac_sparsity=sp.tocsr(), method="trf", tr_solver="lsmr", x_scale="jac",
-        loss=loss, f_scale=float(loss_scale), max_nfev=int(max_evaluations),
-        ftol=1e-15, xtol=1e-15, gtol=1e-15,
+        residual, x0, jac_sparsity=sp, method="trf", tr_solver="lsmr", tr_options=_LSMR,
+        x_scale="jac", loss=loss, f_scale=float(loss_scale), max_nfev=int(max_evaluations),
+        ftol=1e-12, xtol=1e-12, gtol=1e-12,
     )  # fmt: skip
     cp, xp = unpack(sol.x)
     out = [
@@ -376,9 +396,9 @@ def refine_projective(
     x0 = np.concatenate([p.ravel(), x.T.ravel()])
     before = float(np.sqrt(np.mean(residual(x0) ** 2)))
     sol = least_squares(
-        residual, x0, jac_sparsity=_sparsity(ci, pi, f, 12, 4, n), method="trf", tr_solver="lsmr",
-        x_scale="jac", loss=loss, f_scale=float(loss_scale), max_nfev=int(max_evaluations),
-        ftol=1e-15, xtol=1e-15, gtol=1e-15,
+        residual, x0, jac_sparsity=_sparsity(ci, pi, f, 12, 4, n), method="trf",
+        tr_solver="lsmr", tr_options=_LSMR, x_scale="jac", loss=loss, f_scale=float(loss_scale),
+        max_nfev=int(max_evaluations), ftol=1e-12, xtol=1e-12, gtol=1e-12,
     )  # fmt: skip
     pp = sol.x[: 12 * f].reshape(f, 3, 4)
     xx = sol.x[12 * f :].reshape(n, 4).T

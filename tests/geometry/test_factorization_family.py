@@ -1,0 +1,181 @@
+"""Affine SfM (translation, missing data), Sturm-Triggs + BA, multi-body, joints, non-rigid."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from motion4d.geometry import (
+    affine_sfm,
+    bundle_adjust,
+    missing_data_factorization,
+    multibody_sfm,
+    nonrigid_factorization,
+    recover_joint,
+    refine_projective,
+    so3_exp,
+    sturm_triggs,
+)
+from motion4d.synth.trajectories import make_multibody_trajectories
+from motion4d.types import Camera
+
+
+def shape_error(est, gt):
+    """Relative error after the best rotation (or reflection) and translation."""
+    a = est - est.mean(axis=1, keepdims=True)
+    b = gt - gt.mean(axis=1, keepdims=True)
+    u, _, vt = np.linalg.svd(b @ a.T)
+    return np.linalg.norm(u @ vt @ a - b) / np.linalg.norm(b)
+
+
+@pytest.mark.parametrize("missing", [0.0, 0.3])
+def test_affine_sfm_noiseless_exact(missing):
+    d = make_multibody_trajectories(
+        20, (40,), camera="orthographic", missing_fraction=missing, scale=200, rng=1
+    )
+    fac = affine_sfm(d.measurement)
+    assert fac and fac.metric
+    assert fac.residual < 1e-8
+    assert shape_error(fac.shape, d.shapes[0]) < 1e-8
+
+
+def test_affine_sfm_noise_shape_error():
+    d = make_multibody_trajectories(
+        30, (60,), noise=0.1, camera="orthographic", missing_fraction=0.2, scale=200, rng=4
+    )
+    fac = affine_sfm(d.measurement)
+    assert shape_error(fac.shape, d.shapes[0]) <= 0.01
+
+
+def test_missing_data_als_decreases_and_refines():
+    rng = np.random.default_rng(0)
+    w = rng.normal(size=(30, 4)) @ rng.normal(size=(4, 50))
+    w[rng.uniform(size=w.shape) < 0.3] = np.nan
+    _, _, rms_als = missing_data_factorization(w, rank=4, method="als", num_iter=20)
+    m, s, rms = missing_data_factorization(w, rank=4)
+    assert rms < 1e-8 < rms_als
+    known = np.isfinite(w)
+    np.testing.assert_allclose((m @ s)[known], w[known], atol=1e-7)
+
+
+def test_bad_tracks():
+    w = np.ones((6, 10))
+    w[0, 0] = np.inf
+    with pytest.raises(ValueError, match="infinite"):
+        affine_sfm(w)
+    w = np.ones((6, 10))
+    w[0, 0] = np.nan  # x missing but y present
+    with pytest.raises(ValueError, match="one coordinate"):
+        affine_sfm(w)
+    with pytest.raises(ValueError, match="non-finite"):
+        sturm_triggs(np.full((6, 10), np.nan))
+
+
+def perspective_scene(num_frames=6, num_points=30, seed=0):
+    rng = np.random.default_rng(seed)
+    k = np.array([[600, 0, 320], [0, 600, 240], [0, 0, 1.0]])
+    x = rng.uniform(-1, 1, (num_points, 3))
+    cams = []
+    for f in range(num_frames):
+        r = so3_exp(np.array([0.05 * f, 0.1 * np.sin(f), 0.02]))
+        c = np.array([0.3 * f - 1, 0.1 * f, -5.0])
+        cams.append(Camera(k, r, -r @ c, 640, 480))
+    return cams, x
+
+
+def project(c, x):
+    q = (c.K @ (c.R @ x.T + c.t[:, None])).T
+    return q[:, :2] / q[:, 2:]
+
+
+def test_sturm_triggs_and_projective_ba_exact():
+    cams, x = perspective_scene()
+    w = np.vstack([project(c, x).T for c in cams])
+    st = sturm_triggs(w)
+    assert st and st.residual < 1e-8
+    # an affine (lambda = 1) start is far worse: the depths matter
+    noisy = w + np.random.default_rng(1).normal(scale=0.5, size=w.shape)
+    st = sturm_triggs(noisy)
+    ref = refine_projective(st.cameras, st.points, noisy)
+    assert ref.rms_after <= st.residual + 1e-12
+    assert ref.rms_after < 0.5
+
+
+def test_metric_bundle_adjust_recovers_perturbation():
+    cams, x = perspective_scene(4, 20)
+    rng = np.random.default_rng(2)
+    ci = np.repeat(np.arange(4), 20)
+    pi = np.tile(np.arange(20), 4)
+    uv = np.concatenate([project(c, x) for c in cams])
+    start = [cams[0]] + [
+        Camera(c.K, so3_exp(rng.normal(scale=0.01, size=3)) @ c.R, c.t + 0.03, 640, 480)
+        for c in cams[1:]
+    ]
+    x0 = x + rng.normal(scale=0.03, size=x.shape)
+    res = bundle_adjust(start, x0, ci, pi, uv)
+    assert res.rms_before > 1.0 and res.rms_after < 1e-8
+    # gross outliers: the robust loss keeps the inliers close, the linear loss does not
+    bad = uv.copy()
+    bad[[20, 41, 62]] += 40.0
+    inl = np.ones(len(uv), bool)
+    inl[[20, 41, 62]] = False
+
+    def inlier_rms(loss):
+        out = bundle_adjust(start, x0, ci, pi, bad, loss=loss, max_evaluations=60)
+        rep = np.concatenate([project(c, out.points) for c in out.cameras])
+        return np.sqrt(np.mean((rep[inl] - uv[inl]) ** 2))
+
+    robust, plain = inlier_rms("cauchy"), inlier_rms("linear")
+    assert robust < 0.2 and robust < 0.2 * plain
+
+
+def test_multibody_and_joints():
+    for kind in ("joint", "axis"):
+        d = make_multibody_trajectories(
+            25, (30, 30), camera="orthographic", articulation=kind, scale=100, rng=2
+        )
+        fits = multibody_sfm(d.measurement, d.labels)
+        assert set(fits) == {0, 1} and all(f.residual < 1e-8 for f in fits.values())
+        joint = recover_joint(fits[0], fits[1])
+        assert joint.kind == kind
+        # the joint is the origin of both body frames: its trajectory is A_f t_f + c_f,
+        # i.e. what each body's affine motion gives at the point it recovered
+        np.testing.assert_allclose(
+            fits[1].motion @ joint.point_b + fits[1].translation, joint.trajectory, atol=1e-8
+        )
+    d = make_multibody_trajectories(25, (30, 30), camera="orthographic", scale=100, rng=2)
+    fits = multibody_sfm(d.measurement, d.labels)
+    assert recover_joint(fits[0], fits[1]).kind == "none"
+
+
+def test_nonrigid_improves_on_rigid():
+    rng = np.random.default_rng(3)
+    f, n = 20, 30
+    bases = rng.uniform(-1, 1, (2, 3, n)) * 100
+    bases[1] *= 0.3
+    coef = np.c_[np.ones(f), np.sin(0.3 * np.arange(f))]
+    rots = np.stack(
+        [so3_exp(np.array([0.05 * i, 0.3 * np.sin(0.1 * i), 0.02 * i]))[:2] for i in range(f)]
+    )
+    w = np.einsum("fij,fjn->fin", rots, np.einsum("fk,kin->fin", coef, bases)).reshape(2 * f, n)
+    rigid = nonrigid_factorization(w, 1, num_iter=20)
+    two = nonrigid_factorization(w, 2, num_iter=20)
+    assert two.residual < 0.8 * rigid.residual
+
+
+def test_hopkins_per_motion_rank4():
+    roots = [
+        Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "hopkins155",
+        Path("/work/shared/data/hopkins155"),
+    ]
+    files = [p for r in roots if r.is_dir() for p in sorted(r.rglob("*_truth.mat"))]
+    if not files:
+        pytest.skip("Hopkins 155 data not available")
+    from motion4d.io import read_hopkins
+
+    seq = read_hopkins(files[0], coordinates="pixels")
+    w = seq.tracks.points.transpose(0, 2, 1).reshape(-1, seq.tracks.points.shape[1]).astype(float)
+    fits = multibody_sfm(w, seq.labels, camera="affine")
+    assert len(fits) == len(np.unique(seq.labels))
+    # real tracks of each rigid motion are close to rank 4 (affine camera): a few px at most
+    assert all(f.residual < 3.0 for f in fits.values())
