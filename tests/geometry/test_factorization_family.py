@@ -13,6 +13,7 @@ from motion4d.geometry import (
     nonrigid_factorization,
     recover_joint,
     refine_projective,
+    select_num_bases,
     so3_exp,
     sturm_triggs,
 )
@@ -148,19 +149,34 @@ def test_multibody_and_joints():
     assert recover_joint(fits[0], fits[1]).kind == "none"
 
 
-def test_nonrigid_improves_on_rigid():
-    rng = np.random.default_rng(3)
-    f, n = 20, 30
+def nonrigid_scene(f=30, n=30, seed=3):
+    rng = np.random.default_rng(seed)
     bases = rng.uniform(-1, 1, (2, 3, n)) * 100
     bases[1] *= 0.3
     coef = np.c_[np.ones(f), np.sin(0.3 * np.arange(f))]
     rots = np.stack(
         [so3_exp(np.array([0.05 * i, 0.3 * np.sin(0.1 * i), 0.02 * i]))[:2] for i in range(f)]
     )
-    w = np.einsum("fij,fjn->fin", rots, np.einsum("fk,kin->fin", coef, bases)).reshape(2 * f, n)
-    rigid = nonrigid_factorization(w, 1, num_iter=20)
-    two = nonrigid_factorization(w, 2, num_iter=20)
-    assert two.residual < 0.8 * rigid.residual
+    shapes = np.einsum("fk,kin->fin", coef, bases)
+    w = np.einsum("fij,fjn->fin", rots, shapes).reshape(2 * f, n) + rng.normal(size=(2 * f, 1))
+    return w, shapes
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.1])
+def test_nonrigid_two_bases(noise):
+    w, shapes = nonrigid_scene()
+    w = w + noise * np.random.default_rng(5).normal(size=w.shape)
+    assert select_num_bases(w, threshold=1e-2) == 2
+    rigid = nonrigid_factorization(w, 1)
+    fit = nonrigid_factorization(w, 2)
+    assert fit
+    err = np.mean([shape_error(a, b) for a, b in zip(fit.shapes(), shapes, strict=True)])
+    if noise == 0:
+        assert fit.residual < 1e-8 and err < 1e-8
+    else:
+        assert fit.residual < 1.5 * noise and err < 0.01
+    assert rigid.residual > 10 * max(fit.residual, 0.1)
+    np.testing.assert_allclose(fit.reproject(), w, atol=10 * noise + 1e-7)
 
 
 def test_hopkins_per_motion_rank4():

@@ -4,8 +4,8 @@ Bregler, Hertzmann and Biermann [1]_ model a deforming shape as S_f = sum_k c_fk
 (K basis shapes B_k, 3 x N) seen by an orthographic camera R_f (2 x 3, orthonormal
 rows), so the centered tracks W = [c_f1 R_f ... c_fK R_f]_f [B_1; ...; B_K] have rank
 <= 3K. Torresani, Yang, Alexander and Bregler [2]_ estimate the three factors by
-alternating least squares (tri-linear optimisation): bases given motion, coefficients
-given rotations and bases, rotations given the rest.
+alternating least squares; the motion step here is the metric projection of Paladini
+et al. [3]_ (unconstrained motion, then the nearest [c_1 R ... c_K R] per frame).
 
 References
 ----------
@@ -15,6 +15,8 @@ References
    Non-Rigid Objects with Rank Constraints", CVPR 2001; L. Torresani, A. Hertzmann and
    C. Bregler, "Nonrigid Structure-from-Motion: Estimating Shape and Motion with
    Hierarchical Priors", TPAMI 30(5), 2008.
+.. [3] M. Paladini et al., "Factorization for Non-Rigid and Articulated Structure using
+   Metric Projections", CVPR 2009.
 """
 
 from __future__ import annotations
@@ -78,31 +80,6 @@ def _procrustes_rows(a: np.ndarray) -> np.ndarray:
     return u @ vt
 
 
-def _update_rotations(
-    q: np.ndarray, wc: np.ndarray, shapes: np.ndarray, steps: int = 3
-) -> np.ndarray:
-    """Gauss-Newton steps on SO(3) for min_Q |W_f - (Q S_f)[:2]|^2, all frames at once.
-
-    With Q <- exp([w]x) Q, (w x v) restricted to the first two rows is
-    [[0, v3, -v2], [-v3, 0, v1]] w for v = Q s_p; the 3 x 3 normal equations of each
-    frame are solved and the step applied with Rodrigues' formula.
-    """
-    from motion4d.geometry.rotations import so3_exp
-
-    for _ in range(steps):
-        v = np.einsum("fij,fjn->fin", q, shapes)  # (F, 3, N)
-        r = wc - v[:, :2]
-        zero = np.zeros_like(v[:, 0])
-        j0 = np.stack([zero, v[:, 2], -v[:, 1]], axis=-1)  # (F, N, 3)
-        j1 = np.stack([-v[:, 2], zero, v[:, 0]], axis=-1)
-        a = np.einsum("fni,fnj->fij", j0, j0) + np.einsum("fni,fnj->fij", j1, j1)
-        b = np.einsum("fni,fn->fi", j0, r[:, 0]) + np.einsum("fni,fn->fi", j1, r[:, 1])
-        a += 1e-12 * np.trace(a, axis1=1, axis2=2)[:, None, None] * np.eye(3)
-        step = np.linalg.solve(a, b[..., None])[..., 0]
-        q = np.stack([so3_exp(wf) for wf in step]) @ q
-    return q
-
-
 def select_num_bases(w: np.ndarray, *, max_bases: int = 5, threshold: float = 1e-3) -> int:
     """Smallest K whose rank-3K approximation leaves sigma_(3K+1) / sigma_1 < `threshold`.
 
@@ -130,24 +107,47 @@ def select_num_bases(w: np.ndarray, *, max_bases: int = 5, threshold: float = 1e
     return int(max_bases)
 
 
+def _project_motion(mu: np.ndarray, k: int, iters: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest [c_1 R ... c_K R] (R with orthonormal rows) to each frame's 2 x 3K block.
+
+    |M_fk - c_k R|^2 = |M_fk|^2 - 2 c_k tr(R^T M_fk) + 2 c_k^2, so given R the best
+    c_k = tr(R^T M_fk) / 2 and given c the best R is the orthogonal Procrustes solution
+    U V^T of sum_k c_k M_fk (exact here, unlike fitting R against the data).
+    """
+    f = mu.shape[0] // 2
+    blocks = mu.reshape(f, 2, k, 3).transpose(0, 2, 1, 3)  # (F, K, 2, 3)
+    u, _, vt = np.linalg.svd(blocks[:, 0], full_matrices=False)
+    rot = u @ vt
+    for _ in range(iters):
+        coef = np.einsum("fkij,fij->fk", blocks, rot) / 2.0
+        u, _, vt = np.linalg.svd(np.einsum("fk,fkij->fij", coef, blocks), full_matrices=False)
+        rot = u @ vt
+    coef = np.einsum("fkij,fij->fk", blocks, rot) / 2.0
+    return coef, rot
+
+
+def _motion(coef: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    f, k = coef.shape
+    return np.einsum("fk,fij->fikj", coef, rot).reshape(2 * f, 3 * k)
+
+
 def nonrigid_factorization(
     w: np.ndarray,
     num_bases: int,
     *,
-    num_iter: int = 300,
-    tol: float = 1e-10,
+    num_iter: int = 2000,
+    tol: float = 1e-9,
     rng: int | np.random.Generator | None = 0,
 ) -> NonRigidFactorization:
-    """Non-rigid shape-basis factorization of complete orthographic tracks [1]_ [2]_.
+    """Non-rigid shape-basis factorization of complete orthographic tracks [1]_ [2]_ [3]_.
 
-    Rotations start from the rigid Tomasi-Kanade solution, the first basis from its
-    shape (coefficient 1) and the others from small random coefficients; then the
-    alternation of [2]_ runs until the relative decrease of the squared residual is
-    below `tol`: bases by linear least squares on the stacked motion
-    [c_f1 R_f ... c_fK R_f], each frame's coefficients by least squares on
-    [R_f B_1 ... R_f B_K], each frame's rotation by Gauss-Newton steps on SO(3)
-    against S_f = sum_k c_fk B_k (the 2 x 3 orthonormal-rows Procrustes problem has no
-    closed form).
+    The model of [1]_, W_c = M B with M_f = [c_f1 R_f ... c_fK R_f], is fitted by
+    alternation [2]_ in the metric-projection form of Paladini et al. [3]_: bases by
+    linear least squares B = M^+ W_c, the unconstrained motion W_c B^+, then each
+    frame's 2 x 3K block is projected onto the motion manifold (`_project_motion`:
+    coefficients and Procrustes rotation). Rotations start from the rigid
+    Tomasi-Kanade solution, coefficients at (1, small random values). It stops when
+    the relative decrease of the RMS residual falls below `tol`.
 
     Parameters
     ----------
@@ -155,10 +155,10 @@ def nonrigid_factorization(
         Complete tracks (rows x1, y1, x2, y2, ...).
     num_bases : int
         Number K of basis shapes (1 is rigid); see `select_num_bases`.
-    num_iter : int, default 300
+    num_iter : int, default 2000
         Maximum alternations.
-    tol : float, default 1e-10
-        Relative decrease that stops the alternation.
+    tol : float, default 1e-9
+        Relative decrease of the residual that stops the alternation.
     rng : int, Generator or None, default 0
         Source of the initial coefficients of bases 2..K.
 
@@ -167,6 +167,7 @@ def nonrigid_factorization(
     NonRigidFactorization
         The factors are unique only up to an invertible K x K mixing of the bases
         (and a global rotation); the per-frame shapes `shapes()` are what is compared.
+        Falsy when the iteration limit was reached.
 
     Raises
     ------
@@ -182,35 +183,28 @@ def nonrigid_factorization(
         raise ValueError(f"num_bases {k} needs 3K <= min(2F, N) = {min(2 * f, n)}")
     gen = np.random.default_rng(rng)
     t = arr.mean(axis=1)
-    wc = (arr - t[:, None]).reshape(f, 2, n)
+    wc = arr - t[:, None]
     rigid = tomasi_kanade(arr)
     rot = np.stack([_procrustes_rows(rigid.motion[2 * i : 2 * i + 2]) for i in range(f)])
-    full = np.concatenate([rot, np.cross(rot[:, 0], rot[:, 1])[:, None]], axis=1)
     coef = np.zeros((f, k))
     coef[:, 0] = 1.0
     if k > 1:
         coef[:, 1:] = 0.1 * gen.normal(size=(f, k - 1))
-    bases = np.zeros((k, 3, n))
-    bases[0] = rigid.shape
+    scale = float(np.sqrt(np.mean(wc**2))) + 1e-300
     prev = np.inf
+    msg = "iteration limit reached"
     it = 0
-    total = float(np.sum(wc**2))
     for it in range(1, int(num_iter) + 1):
-        # bases given rotations and coefficients
-        m = np.einsum("fk,fij->fikj", coef, rot).reshape(2 * f, 3 * k)
-        bases = np.linalg.lstsq(m, wc.reshape(2 * f, n), rcond=None)[0].reshape(k, 3, n)
-        # coefficients given rotations and bases: wc_f = sum_k c_fk (R_f B_k)
-        rb = np.einsum("fij,kjn->fkin", rot, bases).reshape(f, k, 2 * n)
-        for i in range(f):
-            coef[i] = np.linalg.lstsq(rb[i].T, wc[i].ravel(), rcond=None)[0]
-        # rotations given coefficients and bases (orthogonal Procrustes)
-        shapes = np.einsum("fk,kin->fin", coef, bases)
-        full = _update_rotations(full, wc, shapes)
-        rot = full[:, :2]
-        err = float(np.sum((np.einsum("fij,fjn->fin", rot, shapes) - wc) ** 2))
-        if (it > 1 and prev - err <= tol * prev) or err <= 1e-26 * total:
-            prev = err
+        m = _motion(coef, rot)
+        b = np.linalg.lstsq(m, wc, rcond=None)[0]
+        mu = np.linalg.lstsq(b.T, wc.T, rcond=None)[0].T
+        coef, rot = _project_motion(mu, k)
+        m = _motion(coef, rot)
+        b = np.linalg.lstsq(m, wc, rcond=None)[0]
+        err = float(np.sqrt(np.mean((m @ b - wc) ** 2)))
+        if (it > 1 and prev - err <= tol * prev) or err <= 1e-13 * scale:
+            msg = ""
             break
         prev = err
-    res = float(np.sqrt(prev / arr.size))
-    return NonRigidFactorization(rot, coef, bases, t, res, it)
+    bases = b.reshape(k, 3, n)
+    return NonRigidFactorization(rot, coef, bases, t, err, it, msg)
