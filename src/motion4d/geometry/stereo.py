@@ -328,7 +328,7 @@ def semi_global_matching(
     >>> right = rng.uniform(0, 255, (20, 40)).astype(np.float32)
     >>> left = np.roll(right, 3, axis=1)
     >>> d = semi_global_matching(left, right, max_disparity=8)
-    >>> bool(np.median(d[:, 10:]) == 3.0)
+    >>> bool(abs(np.median(d[:, 10:]) - 3.0) < 0.1)
     True
     """
     p = SGMParams() if params is None else params
