@@ -102,32 +102,52 @@ def test_sturm_triggs_and_projective_ba_exact():
     assert ref.rms_after < 0.5
 
 
+def ring_scene(num_cams, num_points, rng):
+    """Cameras on an arc looking at a unit cube from distance 5."""
+    k = np.array([[600, 0, 320], [0, 600, 240], [0, 0, 1.0]])
+    x = rng.uniform(-1, 1, (num_points, 3))
+    cams = []
+    for f in range(num_cams):
+        r = so3_exp(np.array([0.0, 0.4 * f / num_cams, 0.0])) @ so3_exp(
+            np.array([0.02 * f, 0, 0.01])
+        )
+        cams.append(Camera(k, r, 5.0 * np.array([0, 0, 1.0]), 640, 480))
+    return cams, x
+
+
 def test_metric_bundle_adjust_recovers_perturbation():
-    cams, x = perspective_scene(4, 20)
     rng = np.random.default_rng(2)
-    ci = np.repeat(np.arange(4), 20)
-    pi = np.tile(np.arange(20), 4)
+    cams, x = ring_scene(6, 40, rng)
+    ci = np.repeat(np.arange(6), 40)
+    pi = np.tile(np.arange(40), 6)
     uv = np.concatenate([project(c, x) for c in cams])
     start = [cams[0]] + [
-        Camera(c.K, so3_exp(rng.normal(scale=0.01, size=3)) @ c.R, c.t + 0.03, 640, 480)
+        Camera(
+            c.K,
+            so3_exp(rng.normal(scale=0.01, size=3)) @ c.R,
+            c.t + rng.normal(scale=0.05, size=3),
+            640,
+            480,
+        )
         for c in cams[1:]
     ]
-    x0 = x + rng.normal(scale=0.03, size=x.shape)
+    x0 = x + rng.normal(scale=0.05, size=x.shape)
     res = bundle_adjust(start, x0, ci, pi, uv)
     assert res.rms_before > 1.0 and res.rms_after < 1e-8
-    # gross outliers: the robust loss keeps the inliers close, the linear loss does not
-    bad = uv.copy()
-    bad[[20, 41, 62]] += 40.0
+    # 5 % gross outliers: the robust loss keeps the inliers close, the linear loss does not
+    bad = uv + 0.3 * rng.normal(size=uv.shape)
+    idx = rng.choice(len(uv), size=len(uv) // 20, replace=False)
+    bad[idx] += 30.0
     inl = np.ones(len(uv), bool)
-    inl[[20, 41, 62]] = False
+    inl[idx] = False
 
     def inlier_rms(loss):
-        out = bundle_adjust(start, x0, ci, pi, bad, loss=loss, max_evaluations=60)
+        out = bundle_adjust(start, x0, ci, pi, bad, loss=loss)
         rep = np.concatenate([project(c, out.points) for c in out.cameras])
         return np.sqrt(np.mean((rep[inl] - uv[inl]) ** 2))
 
     robust, plain = inlier_rms("cauchy"), inlier_rms("linear")
-    assert robust < 0.2 and robust < 0.2 * plain
+    assert robust < 0.3 and robust < 0.2 * plain
 
 
 def test_multibody_and_joints():

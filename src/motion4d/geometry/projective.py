@@ -216,6 +216,17 @@ def _sparsity(
     )
 
 
+def _irls_weight(loss: str, z: np.ndarray) -> np.ndarray:
+    """IRLS weight rho'(z^2) of a robust loss at the normalised residual norm z."""
+    if loss == "huber":
+        return np.minimum(1.0, 1.0 / np.maximum(z, 1e-300))
+    if loss == "soft_l1":
+        return 1.0 / np.sqrt(1.0 + z**2)
+    if loss == "cauchy":
+        return 1.0 / (1.0 + z**2)
+    return 1.0 / (1.0 + z**4)  # arctan
+
+
 def _rotate(rotvec: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Rodrigues' rotation of each row of `x` by the matching row of `rotvec`, vectorised."""
     theta = np.linalg.norm(rotvec, axis=1, keepdims=True)
@@ -260,8 +271,11 @@ def bundle_adjust(
     translations and points with `scipy.optimize.least_squares` (trust-region
     reflective, LSMR on the sparse Jacobian whose structure -- 6 camera and 3 point
     columns per observation -- is given, finite differences grouped by it). Intrinsics
-    are fixed. With `fix_first` the gauge is fixed: the first camera and the largest
-    component of the second camera's translation relative to it (the scale).
+    are fixed. A robust loss first acts on each observation's 2-D residual norm, as in
+    Ceres / COLMAP, by iteratively reweighted least squares (weights rho'(|r|^2 / s^2),
+    at most 5 reweightings), then the solve finishes on scipy's robust cost itself.
+    With `fix_first` the gauge is fixed: the first camera and the largest component of
+    the second camera's translation relative to it (the scale).
 
     Parameters
     ----------
@@ -323,19 +337,40 @@ def bundle_adjust(
     sp = full[:, keep].tocsr()
     x0 = np.concatenate([cam0.ravel()[free_idx], x3.ravel()])
     before = float(np.sqrt(np.mean(residual(x0) ** 2)))
-    sol = least_squares(
-        residual, x0, jac_sparsity=sp, method="trf", tr_solver="lsmr", tr_options=_LSMR,
-        x_scale="jac", loss=loss, f_scale=float(loss_scale), max_nfev=int(max_evaluations),
-        ftol=1e-12, xtol=1e-12, gtol=1e-12,
-    )  # fmt: skip
+    nfev = 0
+    weight = np.ones(len(ci))
+    sigma = float(loss_scale)
+    for _ in range(1 if loss == "linear" else 5):
+        root = np.repeat(np.sqrt(weight), 2)
+        sol = least_squares(
+            lambda v, rw=root: rw * residual(v), x0, jac_sparsity=sp, method="trf",
+            tr_solver="lsmr", tr_options=_LSMR, x_scale="jac",
+            max_nfev=max(1, (int(max_evaluations) - nfev) // (1 if loss == "linear" else 3)),
+            ftol=1e-12, xtol=1e-12, gtol=1e-12,
+        )  # fmt: skip
+        nfev += int(sol.nfev)
+        x0 = sol.x
+        if loss == "linear" or nfev >= int(max_evaluations):
+            break
+        new = _irls_weight(loss, np.linalg.norm(residual(x0).reshape(-1, 2), axis=1) / sigma)
+        if np.max(np.abs(new - weight)) < 1e-6:
+            break
+        weight = new
+    if loss != "linear" and nfev < int(max_evaluations):
+        # finish on the robust cost itself (scipy's rho applies per coordinate)
+        sol = least_squares(
+            residual, x0, jac_sparsity=sp, method="trf", tr_solver="lsmr", tr_options=_LSMR,
+            x_scale="jac", loss=loss, f_scale=sigma, max_nfev=int(max_evaluations) - nfev,
+            ftol=1e-12, xtol=1e-12, gtol=1e-12,
+        )  # fmt: skip
+        nfev += int(sol.nfev)
+    sol.fun = residual(sol.x)
     cp, xp = unpack(sol.x)
     out = [
         Camera(c.K, so3_exp(v[:3]), v[3:], c.width, c.height) for c, v in zip(cams, cp, strict=True)
     ]
     after = float(np.sqrt(np.mean(sol.fun**2)))
-    return BundleResult(
-        out, xp, before, after, int(sol.nfev), "" if sol.status > 0 else sol.message
-    )
+    return BundleResult(out, xp, before, after, nfev, "" if sol.status > 0 else sol.message)
 
 
 def refine_projective(
