@@ -37,6 +37,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/segmentation.py --data $(DATA) | tee bench_out/segmentation.md
 	$(BIN)/python benchmarks/raster.py | tee bench_out/raster.md
 	$(BIN)/python benchmarks/fourd.py | tee bench_out/fourd.md
+	$(BIN)/python benchmarks/stereo.py --data $(DATA)/stereo | tee bench_out/stereo.md
+	$(BIN)/python benchmarks/factorization.py --data $(DATA)/hopkins155 | tee bench_out/factorization.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
