@@ -22,7 +22,7 @@ Methods, measured in the same run:
   and once given our intensity-adaptive P2 as its per-pixel, per-path P2 map (then it
   computes the same aggregation as ours).
 
-Timings: wall clock of one call after a warm-up (numba compiled), on a loaded machine.
+Timings: best wall clock of 3 calls after a warm-up (numba compiled), on a loaded machine.
 
 Usage::
 
@@ -85,10 +85,14 @@ def bad1(d: np.ndarray, pair: dict) -> float:
 
 
 def timed(fn, *args, **kw):
-    fn(*args, **kw)  # warm-up: numba compilation / caches
-    t = time.perf_counter()
+    """Result and the best wall time of 3 calls after a warm-up (numba compiled)."""
     out = fn(*args, **kw)
-    return out, time.perf_counter() - t
+    best = np.inf
+    for _ in range(3):
+        t = time.perf_counter()
+        out = fn(*args, **kw)
+        best = min(best, time.perf_counter() - t)
+    return out, best
 
 
 def opencv_sgbm(pair: dict, mode: int) -> np.ndarray:

@@ -215,3 +215,20 @@ def test_hopkins_per_motion_rank4():
     assert len(fits) == len(np.unique(seq.labels))
     # real tracks of each rigid motion are close to rank 4 (affine camera): a few px at most
     assert all(f.residual < 3.0 for f in fits.values())
+
+
+def test_pipeline_segment_then_multibody_and_articulation():
+    """Labels from segment_tracks feed multibody_sfm; detect_articulation agrees with joints."""
+    from motion4d.segment import detect_articulation, segment_tracks
+
+    d = make_multibody_trajectories(20, (30, 30), camera="orthographic", scale=100, rng=6)
+    seg = segment_tracks(d.tracks, num_motions=2, method="costeira-kanade")
+    fits = multibody_sfm(d.measurement, seg.labels)
+    assert len(fits) == 2 and all(f.residual < 1e-6 for f in fits.values())
+    for kind in ("joint", "axis"):
+        d = make_multibody_trajectories(
+            20, (30, 30), camera="orthographic", articulation=kind, scale=100, rng=7
+        )
+        art = detect_articulation(d.measurement, d.labels)
+        fits = multibody_sfm(d.measurement, d.labels)
+        assert art.kind == recover_joint(fits[0], fits[1]).kind == kind
