@@ -39,12 +39,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from motion4d.geometry import _stereo_numba as kernels
 from motion4d.geometry.disparity_metrics import disparity_errors, nonoccluded_mask
 from motion4d.geometry.stereo import (
     SGMParams,
     block_matching,
     check_stereo_pair,
+    disparities_from_volume,
     matching_cost,
     refine_disparity,
     semi_global_matching,
@@ -127,7 +127,7 @@ def libsgm_sgm(pair: dict, params: SGMParams, *, adaptive: bool = False) -> np.n
     total = np.ascontiguousarray(
         c_libsgm.sgm_api(cost, p1, p2, dirs, np.nan, seg, False, False)["cv"]
     )
-    dl, dr = kernels.winner_take_all(total, np.float32(params.uniqueness), True)
+    dl, dr = disparities_from_volume(total, uniqueness=params.uniqueness)
     return refine_disparity(dl, dr, speckle_size=params.speckle_size)
 
 

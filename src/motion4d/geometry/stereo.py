@@ -33,6 +33,7 @@ __all__ = [
     "block_matching",
     "check_stereo_pair",
     "compute_disparity",
+    "disparities_from_volume",
     "disparity_to_depth",
     "matching_cost",
     "refine_disparity",
@@ -189,6 +190,31 @@ def sgm_aggregate(
     return total
 
 
+def disparities_from_volume(
+    total: np.ndarray, *, uniqueness: float = 0.0, subpixel: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    """Left and right disparity maps from an aggregated cost volume ([1]_ sec. 2.5).
+
+    Parameters
+    ----------
+    total : ndarray of shape (H, W, D)
+        Aggregated cost S(p, d) of the left view (`sgm_aggregate`).
+    uniqueness : float, default 0.0
+        As in `SGMParams`.
+    subpixel : bool, default True
+        Parabola through the costs around the winner (left map only).
+
+    Returns
+    -------
+    left, right : ndarray of shape (H, W), float32
+        argmin_d S(y, x, d) (NaN where not unique) and argmin_d S(y, x + d, d).
+    """
+    vol = np.ascontiguousarray(total, dtype=np.float32)
+    if vol.ndim != 3:
+        raise ValueError(f"total must have shape (H, W, D); got {vol.shape}")
+    return _kern().winner_take_all(vol, np.float32(uniqueness), bool(subpixel))
+
+
 def refine_disparity(
     left_disparity: np.ndarray,
     right_disparity: np.ndarray,
@@ -339,7 +365,7 @@ def semi_global_matching(
         raise ValueError(f"uniqueness must be in [0, 1); got {p.uniqueness}")
     cost = matching_cost(gl, gr, max_disparity, cost=p.cost, census_window=p.census_window)
     total = sgm_aggregate(cost, gl, p1=p.p1, p2=p.p2, adaptive_p2=p.adaptive_p2)
-    dl, dr = _kern().winner_take_all(total, np.float32(p.uniqueness), bool(p.subpixel))
+    dl, dr = disparities_from_volume(total, uniqueness=p.uniqueness, subpixel=p.subpixel)
     return refine_disparity(
         dl,
         dr,
@@ -393,7 +419,7 @@ def block_matching(
         shifted = np.concatenate([np.repeat(gr[:, :1], d, axis=1), gr[:, : w - d]], axis=1)
         cost[..., d] = np.abs(gl - shifted)
     cost = ndimage.uniform_filter(cost, size=(win, win, 1), mode="nearest").astype(np.float32)
-    dl, dr = _kern().winner_take_all(np.ascontiguousarray(cost), np.float32(uniqueness), True)
+    dl, dr = disparities_from_volume(cost, uniqueness=uniqueness)
     return refine_disparity(
         dl,
         dr,
