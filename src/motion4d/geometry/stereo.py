@@ -346,7 +346,9 @@ def semi_global_matching(
     Notes
     -----
     `p1`, `p2` are P1 and P2' of [1]_ eq. 13 and sec. 2.3; `lr_max_difference` is the
-    threshold of the consistency check D_b = D_m of sec. 2.6.
+    threshold of the consistency check D_b = D_m of sec. 2.6. Memory: three float32
+    volumes of H x W x `max_disparity` (cost, path buffer, sum), 0.7 GB for 1280 x 720
+    with 64 disparities.
 
     Examples
     --------
