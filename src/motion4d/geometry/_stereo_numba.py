@@ -73,18 +73,23 @@ def bt_cost(left, right, num_disparities):  # pragma: no cover - compiled
     """Birchfield-Tomasi sampling-insensitive dissimilarity of gray images, (H, W, D)."""
     h, w = left.shape
     cost = np.empty((h, w, num_disparities), dtype=np.float32)
+    lmin = np.empty(w, dtype=np.float32)
+    lmax = np.empty(w, dtype=np.float32)
+    rmin = np.empty(w, dtype=np.float32)
+    rmax = np.empty(w, dtype=np.float32)
     for y in range(h):
         lrow = left[y]
         rrow = right[y]
         for x in range(w):
+            lmin[x], lmax[x] = _half_range(lrow, x)
+            rmin[x], rmax[x] = _half_range(rrow, x)
+        for x in range(w):
             il = lrow[x]
-            lmin, lmax = _half_range(lrow, x)
             for d in range(num_disparities):
                 xr = max(x - d, 0)
                 ir = rrow[xr]
-                rmin, rmax = _half_range(rrow, xr)
-                d_lr = max(0.0, max(il - rmax, rmin - il))
-                d_rl = max(0.0, max(ir - lmax, lmin - ir))
+                d_lr = max(0.0, max(il - rmax[xr], rmin[xr] - il))
+                d_rl = max(0.0, max(ir - lmax[x], lmin[x] - ir))
                 cost[y, x, d] = np.float32(min(d_lr, d_rl))
     return cost
 
@@ -201,19 +206,17 @@ def median3x3(disp):  # pragma: no cover - compiled
                 out[y, x] = disp[y, x]
                 continue
             n = 0
-            for dy in range(-1, 2):
-                yy = y + dy
-                if yy < 0 or yy >= h:
-                    continue
-                for dx in range(-1, 2):
-                    xx = x + dx
-                    if xx < 0 or xx >= w:
-                        continue
+            for yy in range(max(y - 1, 0), min(y + 2, h)):
+                for xx in range(max(x - 1, 0), min(x + 2, w)):
                     v = disp[yy, xx]
                     if np.isfinite(v):
-                        vals[n] = v
+                        i = n  # insertion sort into vals[:n]
+                        while i > 0 and vals[i - 1] > v:
+                            vals[i] = vals[i - 1]
+                            i -= 1
+                        vals[i] = v
                         n += 1
-            out[y, x] = np.sort(vals[:n])[n // 2]
+            out[y, x] = vals[n // 2]
     return out
 
 
