@@ -1,4 +1,4 @@
-"""Affine factorization of trajectory matrices (Tomasi-Kanade, Costeira-Kanade).
+"""Affine factorization of trajectory matrices (Tomasi-Kanade, Costeira-Kanade, missing data).
 
 Under an affine camera the 2F x N measurement matrix of a rigid body is
 W = M S + t 1^T, with M (2F x 3) the stacked camera-times-rotation rows, S
@@ -8,7 +8,10 @@ once the row means (the centroid's trajectory) are removed. Tomasi and Kanade
 the orthographic metric constraints. For several independently moving bodies
 Costeira and Kanade [2]_ observed that the shape interaction matrix Q = V V^T
 of the rank-r SVD W = U S V^T is zero between points of different bodies, so
-sorting it into block-diagonal form segments the points.
+sorting it into block-diagonal form segments the points. When tracks come and
+go the row means are no longer the centroid's trajectory, so `affine_sfm` keeps
+the translation in a rank-4 fit, factored with missing entries by alternation
+and a damped-Newton refinement [3]_ [4]_.
 
 References
 ----------
