@@ -18,6 +18,7 @@ import scipy.io as sio
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from motion4d.io.disparity import read_pfm, write_pfm
 from motion4d.io.flo import read_flo, read_kitti_flow, write_flo, write_kitti_flow
 from motion4d.io.hopkins import read_hopkins
 from motion4d.io.ply import GaussianPly, read_gaussian_ply, write_gaussian_ply
@@ -59,11 +60,16 @@ def _valid_hopkins(path: Path) -> None:
     sio.savemat(path, {"x": x, "y": x, "s": np.array([[1], [1], [1], [2], [2], [2]], np.uint8)})
 
 
+def _valid_pfm(path: Path) -> None:
+    write_pfm(path, np.random.default_rng(0).random((5, 7)).astype(np.float32) * 20)
+
+
 READERS: dict[str, tuple[str, Callable[[Path], object], Callable[[Path], None]]] = {
     "flo": (".flo", read_flo, _valid_flo),
     "kitti": (".png", read_kitti_flow, _valid_kitti),
     "ply": (".ply", read_gaussian_ply, _valid_ply),
     "hopkins": ("_truth.mat", read_hopkins, _valid_hopkins),
+    "pfm": (".pfm", read_pfm, _valid_pfm),
 }
 
 
@@ -116,6 +122,13 @@ def test_flo_header_claiming_gigabytes_is_refused_before_allocating(tmp_path):
     path.write_bytes(struct.pack("<fii", 202021.25, 60000, 60000) + b"\0" * 64)
     with pytest.raises(ValueError, match="truncated"):
         read_flo(path)
+
+
+def test_pfm_header_claiming_gigabytes_is_refused(tmp_path):
+    path = tmp_path / "huge.pfm"
+    path.write_bytes(b"Pf\n60000 60000\n-1.0\n" + b"\0" * 64)
+    with pytest.raises(ValueError):
+        read_pfm(path)
 
 
 def test_ply_header_claiming_a_billion_vertices_is_refused(tmp_path):
