@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-import numpy as np
 import typer
-from rich.table import Table
+
+if TYPE_CHECKING:
+    import numpy as np
 
 from motion4d.cli.app import UserError, app, check_output_dir, console, progress_iter
 
@@ -18,6 +19,9 @@ def _demo_flow(seq, out: Path, num_pairs: int) -> np.ndarray:
 
     Returns the default method's flow of the first pair.
     """
+    import numpy as np
+    from rich.table import Table
+
     from motion4d.flow import METHODS, evaluate_flow, flow_to_color, occlusion_mask
     from motion4d.io import write_flo, write_image
 
@@ -62,6 +66,8 @@ def _demo_flow(seq, out: Path, num_pairs: int) -> np.ndarray:
 
 def _demo_geometry(seq, flow0) -> None:
     """The background's motion from the estimated flow: LO-RANSAC homography vs the truth."""
+    import numpy as np
+
     from motion4d.geometry import HomographyModel, lo_ransac
 
     rng = np.random.default_rng(0)
@@ -88,6 +94,8 @@ def _demo_geometry(seq, flow0) -> None:
 
 def _demo_tracking(seq) -> None:
     """KLT tracks through the synthetic video against the layers' true trajectories."""
+    import numpy as np
+
     from motion4d.synth import layered_ground_truth
     from motion4d.track import track_klt
 
@@ -126,6 +134,8 @@ def _demo_trajectories() -> None:
 
 def _demo_segmentation(seq, out: Path) -> None:
     """Dense motion segmentation of the demo video by the `segment` command, scored."""
+    import numpy as np
+
     from motion4d.cli.app import run
     from motion4d.io import read_image
     from motion4d.segment.mask_metrics import evaluate_masks
@@ -151,6 +161,8 @@ def _demo_segmentation(seq, out: Path) -> None:
 def _demo_fourd(out: Path) -> None:
     """A static 3DGS fit on a ray-cast scene, scored on its held-out view."""
     import importlib.util
+
+    import numpy as np
 
     if importlib.util.find_spec("torch") is None:
         console.print("Gaussian splatting: skipped (torch is not installed; motion4d[4d])")

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-import numpy as np
 import typer
+
+if TYPE_CHECKING:
+    import numpy as np
 
 from motion4d.cli.app import UserError, app
 
@@ -24,6 +26,8 @@ def load_matches(path: Path) -> tuple[np.ndarray, np.ndarray]:
     -------
     src, dst : ndarray of shape (N, 2), float64
     """
+    import numpy as np
+
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"MATCHES file not found: {path}")
@@ -87,6 +91,8 @@ def fit_motion_json(
     ValueError
         Unknown model or robust mode, invalid points, or no model found.
     """
+    import numpy as np
+
     from motion4d.geometry import get_model, ransac
 
     cls = get_model(model)

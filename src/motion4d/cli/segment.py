@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-import numpy as np
 import typer
+
+if TYPE_CHECKING:
+    import numpy as np
 
 from motion4d.cli.app import UserError, app, check_output_dir, progress_iter
 
@@ -15,6 +17,8 @@ _UNLABELLED_PNG = 255
 
 def _palette(num: int) -> np.ndarray:
     """Distinct RGB colours (uint8) for labels 0..num-1; background is dark grey."""
+    import numpy as np
+
     golden = 0.618033988749895
     out = np.zeros((max(num, 1), 3), np.float64)
     out[0] = (0.25, 0.25, 0.25)
@@ -39,6 +43,8 @@ def overlay_labels(frame: np.ndarray, labels: np.ndarray) -> np.ndarray:
     -------
     ndarray of shape (H, W, 3), uint8
     """
+    import numpy as np
+
     lab = np.asarray(labels)
     pal = _palette(int(lab.max()) + 1 if lab.max() >= 0 else 1)
     img = frame.astype(np.float32)
@@ -85,6 +91,8 @@ def segment_command(
     Writes one PNG label map per frame (labels_NNNNN.png: 0 = background,
     1..K-1 = objects, 255 = unlabelled) and overlay.mp4.
     """
+    import numpy as np
+
     from motion4d.segment.video import VIDEO_METHODS, segment_video
 
     if list_methods:

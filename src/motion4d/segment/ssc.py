@@ -53,6 +53,30 @@ def _woodbury_factor(g: np.ndarray) -> np.ndarray:
     return linalg.cho_solve(factor, g.T).T
 
 
+#: Below this many coefficient entries ((N + D) x N), the ADMM's element-wise step runs
+#: in numpy: loading numba and its cached kernel costs about 1 s in a fresh process,
+#: more than the slower numpy step adds to a problem of this size (benchmarks/startup.py).
+NUMBA_MIN_ENTRIES = 400 * 400
+
+
+def _admm_step_numpy(p0, w, r, q, u3, u, thresh, n_self, n_affine):
+    """The fused step of `motion4d.segment._ssc_kernel.admm_step` in numpy (same contract)."""
+    np.subtract(p0, r, out=r)  # r <- Z, built in place
+    r += w
+    r -= q[:, None] * u3[None, :]
+    diag = np.arange(n_self)
+    r[diag, diag] = 0.0
+    t = r + u
+    c = t - np.clip(t, -thresh, thresh)  # soft threshold
+    c[diag, diag] = 0.0
+    d = r - c
+    u += d
+    np.subtract(c, u, out=w)
+    err = float(np.abs(d).max()) if d.size else 0.0
+    colsum = r[:n_affine].sum(axis=0) if n_affine else np.zeros(r.shape[1])
+    return err, colsum
+
+
 def ssc_coefficients(
     y: np.ndarray,
     *,
@@ -80,7 +104,9 @@ def ssc_coefficients(
     Woodbury identity through a Cholesky factor of a (2F + 1) x (2F + 1) matrix, and the
     part of Z that does not change between iterations is computed once, so
     an iteration costs two (2F + 1) x N x N matrix products (O(F N^2), not O(N^3)) plus
-    one fused element-wise pass; BLAS runs single-threaded (the problems are small).
+    one fused element-wise pass (a numba kernel; numpy below `NUMBA_MIN_ENTRIES`
+    coefficients, where loading numba would cost more than it saves); BLAS runs
+    single-threaded (the problems are small).
 
     Parameters
     ----------
@@ -116,8 +142,6 @@ def ssc_coefficients(
     """
     from threadpoolctl import threadpool_limits
 
-    from motion4d.segment._ssc_kernel import admm_step
-
     y = np.ascontiguousarray(y, dtype=np.float64)
     if y.ndim != 2 or y.shape[1] < 2 or not np.isfinite(y).all():
         raise ValueError(f"y must be a finite (D, N) array with N >= 2; got shape {y.shape}")
@@ -126,6 +150,10 @@ def ssc_coefficients(
     if num_iter < 1 or not tol > 0:
         raise ValueError(f"num_iter and tol must be positive; got {num_iter}, {tol}")
     d, n = y.shape
+    if (n + (d if outliers else 0)) * n >= NUMBA_MIN_ENTRIES:
+        from motion4d.segment._ssc_kernel import admm_step
+    else:
+        admm_step = _admm_step_numpy
     with threadpool_limits(limits=1):
         gram = y.T @ y
         off = np.abs(gram)

@@ -185,7 +185,8 @@ def spectral_clustering(
     The top k eigenvectors v of D^-1/2 A D^-1/2 (scipy's symmetric
     eigensolver) give the normalized-cut embedding u = D^-1/2 v (the
     generalized eigenvectors of (D - A) u = mu D u, as in scikit-learn's
-    `spectral_clustering`), whose rows are grouped by scikit-learn's k-means.
+    `spectral_clustering`), whose rows are grouped by k-means (Lloyd's algorithm
+    from greedy k-means++ seeding, best of `n_init`; numpy, no scikit-learn import).
 
     Parameters
     ----------
@@ -223,8 +224,9 @@ def spectral_clustering(
 def _spectral(
     a: np.ndarray, k: int, gen: np.random.Generator, n_init: int = 10
 ) -> tuple[np.ndarray, np.ndarray]:
-    from sklearn.cluster import KMeans
     from threadpoolctl import threadpool_limits
+
+    from motion4d.segment._kmeans import kmeans_lloyd
 
     # the problems are small: threads only add overhead (and contention)
     with threadpool_limits(limits=1):
@@ -236,8 +238,8 @@ def _spectral(
         # also scikit-learn's): u = D^-1/2 v
         emb = vecs[:, :k] / np.sqrt(deg)[:, None]
         seed = int(gen.integers(0, 2**31 - 1))
-        km = KMeans(n_clusters=k, n_init=n_init, random_state=seed).fit(emb)
-    return km.labels_.astype(np.int64), vals
+        labels, _, _ = kmeans_lloyd(emb, k, gen=np.random.default_rng(seed), n_init=n_init)
+    return labels, vals
 
 
 def ncut_value(affinity: np.ndarray, labels: np.ndarray) -> float:
