@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
-from typing import TypeVar
+from typing import TYPE_CHECKING, Annotated, TypeVar
 
 import typer
 from rich.console import Console
@@ -22,13 +22,20 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
+if TYPE_CHECKING:
+    from motion4d.io.video import VideoReader
+
 __all__ = [
+    "FramesOption",
+    "StartOption",
     "UserError",
     "app",
     "check_output_dir",
     "console",
+    "describe_range",
     "err_console",
     "fail",
+    "open_video",
     "print_methods",
     "progress_iter",
 ]
@@ -67,6 +74,39 @@ def check_output_dir(path: Path) -> Path:
     if not parent.is_dir():
         raise UserError(f"output directory's parent does not exist: {str(parent)!r}")
     return path
+
+
+#: ``--start N``: the first frame of a video command's range (0-based).
+StartOption = Annotated[
+    int, typer.Option("--start", help="First frame to read (0-based); the ones before are skipped.")
+]
+#: ``--frames N``: how many frames of a video command's range (all when omitted).
+FramesOption = Annotated[
+    int | None, typer.Option("--frames", help="Read at most this many frames from --start.")
+]
+
+
+def open_video(source: str, start: int = 0, frames: int | None = None) -> VideoReader:
+    """A `motion4d.io.VideoReader` over frames [start, start + frames) of `source`.
+
+    The reader seeks instead of decoding the frames before `start` where it can. Raises
+    `UserError` when `start` < 0 or `frames` < 1.
+    """
+    from motion4d.io import VideoReader
+
+    if start < 0:
+        raise UserError(f"--start must be >= 0; got {start}")
+    if frames is not None and frames < 1:
+        raise UserError(f"--frames must be >= 1; got {frames}")
+    return VideoReader(source, start=start, frames=frames)
+
+
+def describe_range(source: str, start: int, frames: int | None) -> str:
+    """``'clip.mp4'`` or ``'clip.mp4' (frames 60-89)`` for messages about a frame range."""
+    if start == 0 and frames is None:
+        return repr(source)
+    end = "end" if frames is None else str(start + frames - 1)
+    return f"{source!r} (frames {start}-{end})"
 
 
 def print_methods(registry: Mapping[str, object]) -> None:

@@ -7,7 +7,16 @@ from typing import Annotated
 
 import typer
 
-from motion4d.cli.app import UserError, app, check_output_dir, progress_iter
+from motion4d.cli.app import (
+    FramesOption,
+    StartOption,
+    UserError,
+    app,
+    check_output_dir,
+    describe_range,
+    open_video,
+    progress_iter,
+)
 
 _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp"}
 
@@ -42,14 +51,17 @@ def _flow_pair(image0: Path, image1: Path, output: Path, method: str, viz: Path 
     typer.echo(f"wrote {output}" + (f" and {viz}" if viz else ""))
 
 
-def _flow_video(source: str, output: Path, method: str) -> None:
+def _flow_video(
+    source: str, output: Path, method: str, start: int = 0, frames: int | None = None
+) -> None:
     from motion4d.flow import estimate_flow, flow_to_color
-    from motion4d.io import VideoReader, VideoWriter, write_flow
+    from motion4d.io import VideoWriter, write_flow
 
-    reader = VideoReader(source)
+    reader = open_video(source, start, frames)
+    name = describe_range(source, start, frames)
     total = reader.frame_count
     if total is not None and total < 2:
-        raise UserError(f"{source!r} has {total} frame(s); flow needs at least 2")
+        raise UserError(f"{name} has {total} frame(s); flow needs at least 2")
     out_dir = check_output_dir(output)
     out_dir.mkdir(exist_ok=True)
     pairs = 0
@@ -65,7 +77,7 @@ def _flow_video(source: str, output: Path, method: str) -> None:
             prev = frame
         if pairs == 0:
             raise UserError(
-                f"{source!r} has {0 if prev is None else 1} frame(s); flow needs at least 2"
+                f"{name} has {0 if prev is None else 1} frame(s); flow needs at least 2"
             )
     typer.echo(f"wrote {pairs} flow fields and flow.mp4 to {out_dir}")
 
@@ -84,11 +96,16 @@ def flow_command(
     viz: Annotated[
         Path | None, typer.Option("--viz", help="Colour-coded flow PNG (two-image mode).")
     ] = None,
+    start: StartOption = 0,
+    frames: FramesOption = None,
     list_methods: Annotated[
         bool, typer.Option("--list-methods", help="Print the method names, default first.")
     ] = False,
 ) -> None:
-    """Estimate dense optical flow between two images or along a video."""
+    """Estimate dense optical flow between two images or along a video.
+
+    With a video, ``--start`` and ``--frames`` choose the range of frames to read.
+    """
     from motion4d.flow import METHODS
 
     if list_methods:
@@ -101,6 +118,8 @@ def flow_command(
     if output is None:
         raise UserError("missing option -o / --output")
     if len(inputs) == 2:
+        if start or frames is not None:
+            raise UserError("--start / --frames are for video mode (one VIDEO input)")
         a, b = (Path(p) for p in inputs)
         for p in (a, b):
             if not p.exists():
@@ -111,7 +130,7 @@ def flow_command(
             raise UserError("--viz is for two-image mode; video mode writes flow.mp4")
         if Path(inputs[0]).suffix.lower() in _IMAGE_SUFFIXES and Path(inputs[0]).is_file():
             raise UserError(f"{inputs[0]!r} is a single image; give two images or a video")
-        _flow_video(inputs[0], output, name)
+        _flow_video(inputs[0], output, name, start, frames)
     else:
         raise UserError(f"give two images or one video; got {len(inputs)} inputs")
 

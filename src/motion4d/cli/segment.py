@@ -10,7 +10,16 @@ import typer
 if TYPE_CHECKING:
     import numpy as np
 
-from motion4d.cli.app import UserError, app, check_output_dir, progress_iter
+from motion4d.cli.app import (
+    FramesOption,
+    StartOption,
+    UserError,
+    app,
+    check_output_dir,
+    describe_range,
+    open_video,
+    progress_iter,
+)
 
 _UNLABELLED_PNG = 255
 
@@ -82,11 +91,16 @@ def segment_command(
     max_side: Annotated[
         int, typer.Option("--max-side", help="Process frames downsampled to this longer side.")
     ] = 640,
+    start: StartOption = 0,
+    num_frames: FramesOption = None,
     list_methods: Annotated[
         bool, typer.Option("--list-methods", help="Print the method names, default first.")
     ] = False,
 ) -> None:
     """Segment every pixel of a video into moving layers.
+
+    ``--start`` and ``--frames`` choose the range of frames to read (labels_00000.png
+    is frame ``--start`` of the video).
 
     Writes one PNG label map per frame (labels_NNNNN.png: 0 = background,
     1..K-1 = objects, 255 = unlabelled) and overlay.mp4.
@@ -123,12 +137,15 @@ def segment_command(
     if max_side < 8:
         raise UserError(f"--max-side must be >= 8; got {max_side}")
 
-    from motion4d.io import VideoReader, VideoWriter, write_image
+    from motion4d.io import VideoWriter, write_image
 
-    reader = VideoReader(video)
-    frames = list(progress_iter(reader, description="read"))
+    reader = open_video(video, start, num_frames)
+    frames = list(progress_iter(reader, description="read", total=reader.frame_count))
     if len(frames) < 2:
-        raise UserError(f"{video!r} has {len(frames)} frame(s); segmentation needs at least 2")
+        raise UserError(
+            f"{describe_range(video, start, num_frames)} has {len(frames)} frame(s); "
+            "segmentation needs at least 2"
+        )
     result = segment_video(
         frames,
         method=name,

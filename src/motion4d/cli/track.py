@@ -7,7 +7,15 @@ from typing import Annotated
 
 import typer
 
-from motion4d.cli.app import UserError, app, progress_iter
+from motion4d.cli.app import (
+    FramesOption,
+    StartOption,
+    UserError,
+    app,
+    describe_range,
+    open_video,
+    progress_iter,
+)
 
 
 def _tracker_options(
@@ -62,12 +70,18 @@ def track_command(
     flow_method: Annotated[
         str | None, typer.Option("--flow-method", help="Dense flow method (particles).")
     ] = None,
+    start: StartOption = 0,
+    frames: FramesOption = None,
     list_methods: Annotated[
         bool, typer.Option("--list-methods", help="Print the method names, default first.")
     ] = False,
 ) -> None:
-    """Track points through a video and save them as (F, N, 2) points plus (F, N) visibility."""
-    from motion4d.io import VideoReader, check_output_path
+    """Track points through a video and save them as (F, N, 2) points plus (F, N) visibility.
+
+    ``--start`` and ``--frames`` choose the range of frames to read (frame 0 of the tracks
+    is frame ``--start`` of the video).
+    """
+    from motion4d.io import check_output_path
     from motion4d.track import METHODS, save_tracks, write_overlay
 
     if list_methods:
@@ -88,7 +102,7 @@ def track_command(
         if overlay.suffix.lower() != ".mp4":
             raise UserError(f"overlay must be an .mp4 path; got {str(overlay)!r}")
     opts = _tracker_options(method, max_features, spacing, flow_method)
-    reader = VideoReader(video)
+    reader = open_video(video, start, frames)
     total = reader.frame_count
     tracker = METHODS[method].tracker(**opts)
     count = 0
@@ -96,10 +110,13 @@ def track_command(
         tracker.update(frame)
         count += 1
     if count < 2:
-        raise UserError(f"{video!r} has {count} frame(s); tracking needs at least 2")
+        raise UserError(
+            f"{describe_range(video, start, frames)} has {count} frame(s); "
+            "tracking needs at least 2"
+        )
     tracks = tracker.tracks()
     if overlay is not None:
-        write_overlay(overlay, VideoReader(video), tracks, fps=reader.fps)
+        write_overlay(overlay, open_video(video, start, frames), tracks, fps=reader.fps)
     save_tracks(output, tracks)
     typer.echo(
         f"wrote {tracks.num_points} tracks over {tracks.num_frames} frames to {output}"

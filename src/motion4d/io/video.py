@@ -37,6 +37,10 @@ class VideoReader:
     source : path-like or str
         A video file, a directory of images (sorted by name), or a glob pattern
         such as ``"frames/*.png"``.
+    start : int, default 0
+        Index of the first frame to yield (0-based).
+    frames : int or None
+        Yield at most this many frames from `start` (all the rest when None).
 
     Attributes
     ----------
@@ -44,10 +48,21 @@ class VideoReader:
     fps : float
         Frame rate (25 for image sequences, which carry none).
 
+    Raises
+    ------
+    ValueError
+        If `start` < 0 or `frames` < 1.
+
     Notes
     -----
     Frames come out as uint8 RGB arrays of shape (H, W, 3). Every frame must have
     the size of the first, or iteration raises ``ValueError``.
+
+    A range is read without decoding the whole file: images outside it are never
+    read, and a video seeks to the key frame at or before `start` (by the frames'
+    presentation times) and decodes from there, stopping after the last frame of
+    the range. A container without usable timestamps is decoded from its start and
+    the frames before `start` are dropped.
 
     Examples
     --------
@@ -55,7 +70,17 @@ class VideoReader:
     ...     print(frame.shape)
     """
 
-    def __init__(self, source: str | os.PathLike[str]) -> None:
+    def __init__(
+        self, source: str | os.PathLike[str], *, start: int = 0, frames: int | None = None
+    ) -> None:
+        if isinstance(start, bool) or not isinstance(start, (int, np.integer)) or start < 0:
+            raise ValueError(f"start must be an int >= 0; got {start!r}")
+        if frames is not None and (
+            isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1
+        ):
+            raise ValueError(f"frames must be an int >= 1 or None; got {frames!r}")
+        self.start = int(start)
+        self.frames = None if frames is None else int(frames)
         text = str(source)
         path = Path(text)
         self.source = text
@@ -99,20 +124,24 @@ class VideoReader:
 
     @property
     def frame_count(self) -> int | None:
-        """Number of frames: exact for image sequences, the container's count for videos.
+        """Number of frames in the range (exact for images; the container's count for videos).
 
-        None when the container does not record it.
+        None when the container does not record it (and no `frames` limit says it).
         """
         if self.kind == "images":
-            return len(self._files)
-        import av
+            total: int | None = len(self._files)
+        else:
+            import av
 
-        try:
-            with av.open(self.source) as container:
-                n = container.streams.video[0].frames
-        except (av.error.FFmpegError, IndexError):
+            try:
+                with av.open(self.source) as container:
+                    total = int(container.streams.video[0].frames) or None
+            except (av.error.FFmpegError, IndexError):
+                total = None
+        if total is None:
             return None
-        return int(n) if n else None
+        left = max(total - self.start, 0)
+        return left if self.frames is None else min(left, self.frames)
 
     def __iter__(self) -> Iterator[np.ndarray]:
         shape: tuple[int, ...] | None = None
@@ -126,8 +155,9 @@ class VideoReader:
             yield frame
 
     def _frames(self) -> Iterator[np.ndarray]:
+        stop = None if self.frames is None else self.start + self.frames
         if self.kind == "images":
-            for f in self._files:
+            for f in self._files[self.start : stop]:
                 img = _to_uint8(read_image(f))
                 yield np.repeat(img[..., None], 3, axis=2) if img.ndim == 2 else img
             return
@@ -141,10 +171,64 @@ class VideoReader:
             stream = container.streams.video[0]
             stream.thread_type = "AUTO"
             try:
-                for frame in container.decode(stream):
-                    yield frame.to_ndarray(format="rgb24")
+                timed = self.start > 0 and self._seek(container, stream)
+                for frame in self._decode_range(container, stream, timed, stop):
+                    if frame is None:  # the seek went past `start`: decode from the start
+                        container.seek(stream.start_time or 0, stream=stream, backward=True)
+                        yield from self._decode_range(container, stream, False, stop)
+                        return
+                    yield frame
             except av.error.FFmpegError as err:
                 raise ValueError(f"{self.source!r} is corrupt: {err}") from None
+
+    def _decode_range(self, container, stream, timed: bool, stop: int | None):
+        """Decoded frames of the range, then None if a seek went past `start`.
+
+        Frames are indexed by their timestamps when `timed` (after a seek), by counting
+        from the first frame otherwise. Yields None and stops when the first frame after
+        a seek lies beyond `start`.
+        """
+        count = 0
+        first = True
+        for frame in container.decode(stream):
+            index = self._frame_index(frame.pts, stream) if timed else None
+            index = count if index is None else index
+            if first and timed and index > self.start:
+                yield None
+                return
+            first = False
+            count = index + 1
+            if stop is not None and index >= stop:
+                return
+            if index >= self.start:
+                yield frame.to_ndarray(format="rgb24")
+
+    @staticmethod
+    def _frame_index(pts: int | None, stream) -> int | None:
+        """Index of the frame shown at `pts` (constant frame rate), None without timing."""
+        rate = stream.average_rate or stream.guessed_rate
+        if pts is None or not rate or stream.time_base is None:
+            return None
+        origin = stream.start_time or 0
+        return round(float((pts - origin) * stream.time_base * rate))
+
+    def _seek(self, container, stream) -> bool:
+        """Seek to the key frame at or before `start`.
+
+        False when the stream has no timing or cannot seek (decoding then starts at the
+        first frame and frames are counted).
+        """
+        import av
+
+        rate = stream.average_rate or stream.guessed_rate
+        if not rate or stream.time_base is None:
+            return False
+        target = (stream.start_time or 0) + int(self.start / (rate * stream.time_base))
+        try:
+            container.seek(target, stream=stream, backward=True, any_frame=False)
+        except (av.error.FFmpegError, OSError):
+            return False
+        return True
 
 
 def read_frames(source: str | os.PathLike[str]) -> Iterator[np.ndarray]:
