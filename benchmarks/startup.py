@@ -11,8 +11,8 @@ one exported from an older commit with ``git archive``), runs in a fresh interpr
 sequences. Each call runs with a cold numba cache (a fresh ``NUMBA_CACHE_DIR`` per call:
 everything it uses compiles) and then warm (a cache filled beforehand); the table gives
 the median wall time per call and, for segment-tracks, the median of the seconds the
-command itself reports (the segmentation, after imports); "cpu" is the median CPU time (user + system)
-of the same calls, which a loaded machine inflates less than wall time.
+command itself reports (the segmentation, after imports); "cpu" is the median CPU time
+(user + system) of the same calls, which a loaded machine inflates less than wall time.
 """
 
 from __future__ import annotations
