@@ -179,12 +179,17 @@ def synthetic(args) -> None:
         )
         u8 = [(np.clip(f, 0, 1) * 255 + 0.5).astype(np.uint8) for f in seq.frames]
         particles = f"particles ({args.flow_method})"
-        for tname in ("motion4d KLT", "OpenCV KLT", particles):
+        names = ["motion4d KLT", "motion4d KLT, no re-seeding", "OpenCV KLT"]
+        for tname in names if args.skip_particles else [*names, particles]:
             if tname == particles:
                 tracker = ParticleTracker(flow_method=args.flow_method, spacing=args.spacing)
                 tracks, dt = run_tracker(tracker, seq.frames)
             else:
-                tracker = _ours() if tname == "motion4d KLT" else OpenCVKLT()
+                tracker = {
+                    "motion4d KLT": _ours,
+                    "motion4d KLT, no re-seeding": lambda: _ours(reseed=False),
+                    "OpenCV KLT": OpenCVKLT,
+                }[tname]()
                 tracks, dt = run_tracker(tracker, u8)
             m = evaluate(tracks, seq)
             totals.setdefault(tname, []).append(m)
@@ -290,6 +295,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="timing repeats (best kept)")
     ap.add_argument("--skip-synthetic", action="store_true")
     ap.add_argument("--skip-real", action="store_true")
+    ap.add_argument("--skip-particles", action="store_true", help="KLT trackers only")
     args = ap.parse_args()
     if args.quick:
         args.width, args.height, args.frames, args.real_frames = 160, 120, 16, 20

@@ -110,3 +110,21 @@ def test_segment_ssc_bad_options(small):
         ssc_coefficients(np.full((4, 5), np.nan))
     with pytest.raises(ValueError, match="num_iter"):
         ssc_coefficients(small.measurement, num_iter=0)
+
+
+def test_numpy_admm_step_equals_the_numba_kernel():
+    from motion4d.segment._ssc_kernel import admm_step
+    from motion4d.segment.ssc import _admm_step_numpy
+
+    rng = np.random.default_rng(0)
+    rows, n = 9, 7
+    args = [rng.normal(size=(rows, n)) for _ in range(3)]
+    q, u3, u = rng.normal(size=rows), rng.normal(size=n), rng.normal(size=(rows, n))
+    outs = []
+    for step in (admm_step, _admm_step_numpy):
+        p0, w, r = (x.copy() for x in args)
+        uu = u.copy()
+        err, colsum = step(p0, w, r, q, u3, uu, 0.3, n, n)
+        outs.append((err, colsum, w, r, uu))
+    for a, b in zip(*outs, strict=True):
+        assert np.allclose(a, b, rtol=1e-12, atol=1e-12)

@@ -23,6 +23,8 @@ References
 ----------
 .. [1] E. Elhamifar and R. Vidal, "Sparse Subspace Clustering: Algorithm,
    Theory, and Applications", TPAMI 35(11), 2013.
+.. [2] X. Xu, L.-F. Cheong and Z. Li, "Motion Segmentation by Exploiting Complementary
+   Geometric Models", CVPR 2018.
 """
 
 from __future__ import annotations
@@ -40,6 +42,12 @@ from motion4d.segment.subspace import (
 from motion4d.types import Tracks
 
 __all__ = ["segment_ssc", "ssc_affinity", "ssc_coefficients"]
+
+#: Default geometric kernel of `segment_ssc` (model, weight, neighbours), chosen by
+#: leave-one-sequence-out on the Hopkins 155 development subset.
+GEOMETRIC_MODEL: str | None = "affine"
+GEOMETRIC_WEIGHT = 1.0
+GEOMETRIC_NEIGHBOURS = 10
 
 
 def _woodbury_factor(g: np.ndarray) -> np.ndarray:
@@ -282,9 +290,20 @@ def segment_ssc(
     keep: float = 0.7,
     num_iter: int = 200,
     max_motions: int = 4,
+    geometric_model: str | None = GEOMETRIC_MODEL,
+    geometric_weight: float = GEOMETRIC_WEIGHT,
+    geometric_neighbours: int = GEOMETRIC_NEIGHBOURS,
     rng: int | np.random.Generator | None = None,
 ) -> SegmentationResult:
-    """Segment trajectories by Sparse Subspace Clustering [1]_.
+    """Segment trajectories by Sparse Subspace Clustering [1]_, with a geometric kernel.
+
+    The SSC affinity (scaled to a maximum of 1) is added to `geometric_weight` times the
+    k-nearest-neighbour graph (`geometric_neighbours`) of a two-view ordered residual
+    kernel (`motion4d.segment.geometric_affinity`, also scaled to 1): the kernel addition
+    of Xu, Cheong and Li [2]_, which groups trajectories by the two-view motion that
+    explains them as well as by the subspace they span. The default weight, model and
+    neighbourhood were chosen by leave-one-sequence-out on the Hopkins 155 development
+    subset (benchmarks/hopkins155_loo.py); ``geometric_model=None`` is plain SSC.
 
     Parameters
     ----------
@@ -308,8 +327,15 @@ def segment_ssc(
         Maximum number of ADMM iterations.
     max_motions : int, default 4
         Largest number of motions considered when estimating it.
+    geometric_model : {"affine", "homography"} or None
+        Two-view model of the geometric kernel (a key of
+        `motion4d.segment.geometric.GEOMETRIC_MODELS`); None for plain SSC.
+    geometric_weight : float
+        Weight of the geometric kernel relative to the SSC affinity (>= 0).
+    geometric_neighbours : int
+        Neighbours per trajectory kept in the geometric kernel's graph.
     rng : int, Generator or None
-        Seeds spectral clustering's k-means.
+        Seeds the kernel's hypothesis sampling and spectral clustering's k-means.
 
     Returns
     -------
@@ -330,7 +356,16 @@ def segment_ssc(
     estimated = k is None
     if not np.isfinite(w).all():
         w = _complete(w, k, max_motions)
+    if not geometric_weight >= 0:
+        raise ValueError(f"geometric_weight must be >= 0; got {geometric_weight}")
     a = ssc_affinity(w, alpha=alpha, affine=affine, outliers=outliers, keep=keep, num_iter=num_iter)
+    if geometric_model is not None and geometric_weight > 0 and w.shape[0] >= 4:
+        from motion4d.segment.geometric import geometric_affinity, knn_sparsify
+
+        g = geometric_affinity(w, model=geometric_model, rng=gen)
+        a = a / max(float(a.max()), 1e-300) + geometric_weight * knn_sparsify(
+            g, geometric_neighbours
+        ) / max(float(g.max()), 1e-300)
     if k is None:
         k = eigengap_num_clusters(a, max_clusters=max_motions)
     if k == 1:

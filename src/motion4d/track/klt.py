@@ -22,7 +22,11 @@ and a feature that fails any check is dropped (its track ends):
   frame by Immerkaer's method [6]_) is removed before the test. As in Birchfield's
   KLT implementation, the affine fit also relocates the feature, which anchors
   it to its first appearance and removes the drift that frame-to-frame
-  translation tracking accumulates.
+  translation tracking accumulates. A feature this check rejects while translation
+  tracking still follows it is re-seeded rather than ended when its window changed
+  little over the last frame (a slow change of appearance: zoom, rotation, lighting):
+  its template is taken afresh from the current frame, as for a new feature; a
+  sudden change (occlusion) still ends the track (`KLTParams.reseed`).
 
 Every `detect_interval` frames new features are detected in the regions that no
 tracked feature covers (at least `min_distance` pixels from every tracked one),
@@ -114,6 +118,11 @@ class KLTParams:
     max_dissimilarity : float, default 0.4
         Largest RMS difference of the normalised windows (0 = identical,
         ``sqrt(2 (1 - NCC))`` in general) beyond what image noise explains.
+    reseed : bool, default True
+        When the affine check rejects a feature that translation tracking followed,
+        keep it with a new template taken from the current frame if its window
+        changed by less than `max_dissimilarity` over the last step (a slow change of
+        appearance); a sudden change still ends the track.
     compensate_bias : bool, default False
         Estimate a brightness offset per window along with the translation
         (robust to slow illumination changes; off in the classic tracker).
@@ -140,6 +149,8 @@ class KLTParams:
     affine_max_iter: int = 5
     affine_epsilon: float = 0.02
     max_dissimilarity: float = 0.4
+    reseed: bool = True
+    reseed_dissimilarity: float = 0.1
     compensate_bias: bool = False
     detect_interval: int = 5
     num_threads: int | None = None
@@ -165,7 +176,14 @@ class KLTParams:
             )
         if not 0.0 < self.quality_level < 1.0:
             raise ValueError(f"quality_level must be in (0, 1); got {self.quality_level!r}")
-        names = ("min_distance", "epsilon", "affine_epsilon", "min_eigenvalue", "max_dissimilarity")
+        names = (
+            "min_distance",
+            "epsilon",
+            "affine_epsilon",
+            "min_eigenvalue",
+            "max_dissimilarity",
+            "reseed_dissimilarity",
+        )
         for name in names:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -304,6 +322,85 @@ def _lk(prev: _Pyramid, cur: _Pyramid, points: np.ndarray, guess: np.ndarray, p:
     return out, status, eig
 
 
+def _sample_windows(pyr: _Pyramid, points: np.ndarray, half: int):
+    """Normalised windows at `points` of level 0: (templates, gx, gy, Hessians, spread)."""
+    m = len(points)
+    npix = (2 * half + 1) ** 2
+    tpl = np.empty((m, npix), np.float32)
+    tgx = np.empty((m, npix), np.float32)
+    tgy = np.empty((m, npix), np.float32)
+    hess = np.empty((m, 36), np.float64)
+    spread = np.empty(m, np.float64)
+    gx, gy = pyr.gradients()
+    h, w = pyr.level0.shape
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    _k.sample_templates(pyr.image, gx, gy, h, w, half, pts, tpl, tgx, tgy, hess, spread)
+    return tpl, tgx, tgy, hess.reshape(m, 6, 6), spread
+
+
+def _usable_templates(hess: np.ndarray, spread: np.ndarray) -> np.ndarray:
+    """Templates with contrast and a well-conditioned affine Hessian, (M,) bool."""
+    cond = np.linalg.cond(hess) if len(hess) else np.zeros(0)
+    return (spread > 1e-4) & (cond < 1e8)
+
+
+def _excess_dissimilarity(
+    diss: np.ndarray, sigma2: float, spread_a: np.ndarray, spread_b: np.ndarray
+) -> np.ndarray:
+    """RMS window difference beyond image noise's part, sigma^2 (1 / s_a^2 + 1 / s_b^2)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        noise2 = sigma2 * (1.0 / spread_a**2 + 1.0 / spread_b**2)
+    return np.sqrt(np.maximum(diss**2 - np.nan_to_num(noise2, nan=0.0), 0.0))
+
+
+@dataclass
+class _Features:
+    """The state of the tracked features, one row each, kept in lock-step.
+
+    ``ids`` track indices; ``pos`` (x, y); ``affine`` the 2 x 2 part of the warp from
+    the template (row-major); ``templates``, ``tgx``, ``tgy`` the normalised window and
+    its gradients at the template's frame; ``hinv`` the inverse 6 x 6 Gauss-Newton
+    Hessian (flattened); ``spread`` the template's standard deviation.
+    """
+
+    ids: np.ndarray
+    pos: np.ndarray
+    affine: np.ndarray
+    templates: np.ndarray
+    tgx: np.ndarray
+    tgy: np.ndarray
+    hinv: np.ndarray
+    spread: np.ndarray
+
+    @classmethod
+    def empty(cls, npix: int) -> _Features:
+        return cls(
+            np.zeros(0, np.int64),
+            np.zeros((0, 2), np.float64),
+            np.zeros((0, 4), np.float64),
+            *(np.zeros((0, npix), np.float32) for _ in range(3)),
+            np.zeros((0, 36), np.float64),
+            np.zeros(0, np.float64),
+        )
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def take(self, rows: np.ndarray) -> _Features:
+        """The features selected by a boolean mask or index array."""
+        return _Features(*(getattr(self, f.name)[rows] for f in fields(self)))
+
+    def extend(self, other: _Features) -> None:
+        """Append `other`'s features."""
+        for f in fields(self):
+            setattr(self, f.name, np.concatenate([getattr(self, f.name), getattr(other, f.name)]))
+
+    def assign(self, rows: np.ndarray, other: _Features) -> None:
+        """Overwrite the features at `rows` (an index array) with `other`'s."""
+        for f in fields(self):
+            getattr(self, f.name)[rows] = getattr(other, f.name)
+
+
 class KLTTracker:
     """Streaming KLT tracker: call `update` with each frame, then `tracks`.
 
@@ -321,6 +418,9 @@ class KLTTracker:
         Frames seen so far.
     lost_counts : dict of str to int
         How many features each check has terminated (keys from `STATUS_NAMES`).
+    reseeded : int
+        How many times a feature the affine check rejected was kept with a new
+        template (`KLTParams.reseed`).
 
     Examples
     --------
@@ -339,14 +439,8 @@ class KLTTracker:
         self.lost_counts = {name: 0 for code, name in STATUS_NAMES.items() if code}
         self._shape: tuple[int, int] | None = None
         self._prev: _Pyramid | None = None
-        self._ids = np.zeros(0, np.int64)
-        self._pos = np.zeros((0, 2), np.float64)
-        self._affine = np.zeros((0, 4), np.float64)
-        self._templates = np.zeros((0, self._npix()), np.float32)
-        self._tgx = np.zeros((0, self._npix()), np.float32)
-        self._tgy = np.zeros((0, self._npix()), np.float32)
-        self._hinv = np.zeros((0, 36), np.float64)
-        self._spread = np.zeros(0, np.float64)
+        self._f = _Features.empty(self._npix())
+        self.reseeded = 0
         self._next_id = 0
         self._history: list[tuple[np.ndarray, np.ndarray]] = []
 
@@ -357,12 +451,12 @@ class KLTTracker:
     @property
     def ids(self) -> np.ndarray:
         """Identifiers (track indices) of the features tracked in the last frame, (M,) int64."""
-        return self._ids.copy()
+        return self._f.ids.copy()
 
     @property
     def points(self) -> np.ndarray:
         """Their (x, y) positions in the last frame, (M, 2) float64."""
-        return self._pos.copy()
+        return self._f.pos.copy()
 
     def update(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Track the current features into `frame` and detect new ones.
@@ -390,83 +484,97 @@ class KLTTracker:
             self._shape = img.shape
         p = self.params
         cur = _Pyramid(np.ascontiguousarray(img), p.num_levels, p.window_size)
-        if self._prev is not None and len(self._ids):
+        if self._prev is not None and len(self._f):
             self._track(self._prev, cur)
         if self.num_frames == 0 or (p.detect_interval and self.num_frames % p.detect_interval == 0):
             self._replenish(cur)
         self._prev = cur
-        self._history.append((self._ids.copy(), self._pos.astype(np.float32)))
+        self._history.append((self._f.ids.copy(), self._f.pos.astype(np.float32)))
         self.num_frames += 1
-        return self._ids.copy(), self._pos.copy()
+        return self._f.ids.copy(), self._f.pos.copy()
 
     def _drop(self, keep: np.ndarray, status: np.ndarray) -> None:
         if keep.all():
             return
         for code in np.unique(status[~keep]):
             self.lost_counts[STATUS_NAMES[int(code)]] += int(np.count_nonzero(status == code))
-        self._ids = self._ids[keep]
-        self._pos = self._pos[keep]
-        self._affine = self._affine[keep]
-        self._templates = self._templates[keep]
-        self._tgx = self._tgx[keep]
-        self._tgy = self._tgy[keep]
-        self._hinv = self._hinv[keep]
-        self._spread = self._spread[keep]
+        self._f = self._f.take(keep)
 
     def _track(self, prev: _Pyramid, cur: _Pyramid) -> None:
         p = self.params
-        new, status, _ = _lk(prev, cur, self._pos, np.zeros_like(self._pos), p)
+        f = self._f
+        old = f.pos.copy()
+        new, status, _ = _lk(prev, cur, f.pos, np.zeros_like(f.pos), p)
         if p.fb_threshold is not None:
             # an independent backward search (no initial guess), as in Kalal et al.
             back, st_back, _ = _lk(cur, prev, new, np.zeros_like(new), p)
-            err = np.hypot(back[:, 0] - self._pos[:, 0], back[:, 1] - self._pos[:, 1])
+            err = np.hypot(back[:, 0] - old[:, 0], back[:, 1] - old[:, 1])
             bad = (status == _k.TRACKED) & ((st_back != _k.TRACKED) | ~(err <= p.fb_threshold))
             status[bad] = _k.FORWARD_BACKWARD
         ok = status == _k.TRACKED
-        self._pos = np.where(ok[:, None], new, self._pos)
+        f.pos = np.where(ok[:, None], new, f.pos)
         if p.affine_check and ok.any():
             # the fit runs on every feature (the failed ones are dropped below anyway)
-            centers = np.ascontiguousarray(self._pos)
-            affine = np.ascontiguousarray(self._affine.copy())
+            centers = np.ascontiguousarray(f.pos)
+            affine = np.ascontiguousarray(f.affine.copy())
             diss = np.empty(len(centers), np.float64)
             spread = np.empty(len(centers), np.float64)
             st = np.empty(len(centers), np.int8)
             h, w = cur.level0.shape
-            shared = (
-                cur.image,
-                h,
-                w,
-                p.affine_window_size // 2,
-                p.affine_max_iter,
-                p.affine_epsilon,
-            )
-            per_point = (
-                self._templates,
-                self._tgx,
-                self._tgy,
-                self._hinv,
-                affine,
-                centers,
-                diss,
-                spread,
-                st,
-            )
+            half = p.affine_window_size // 2
+            shared = (cur.image, h, w, half, p.affine_max_iter, p.affine_epsilon)
+            per_point = (f.templates, f.tgx, f.tgy, f.hinv, affine, centers, diss, spread, st)
             _run_split(_k.track_affine, len(centers), p.num_threads, shared, per_point)
-            # remove what image noise alone contributes to the squared residual of the
-            # two normalised windows, sigma^2 (1 / s_template^2 + 1 / s_window^2)
             sigma2 = _noise_sigma(cur.level0) ** 2
-            with np.errstate(divide="ignore", invalid="ignore"):
-                noise2 = sigma2 * (1.0 / self._spread**2 + 1.0 / spread**2)
-            excess = np.sqrt(np.maximum(diss**2 - np.nan_to_num(noise2, nan=0.0), 0.0))
+            excess = _excess_dissimilarity(diss, sigma2, f.spread, spread)
             st[(st == _k.TRACKED) & ~(excess <= p.max_dissimilarity)] = _k.LARGE_DISSIMILARITY
             status = np.where(ok, st, status)
-            self._pos = centers
-            self._affine = affine
+            f.pos = np.where((status == _k.TRACKED)[:, None], centers, new)
+            f.affine = affine
+            if p.reseed:
+                self._reseed(prev, cur, old, status, sigma2)
         self._drop(status == _k.TRACKED, status)
+
+    def _reseed(
+        self, prev: _Pyramid, cur: _Pyramid, old: np.ndarray, status: np.ndarray, sigma2: float
+    ) -> None:
+        """Give features the affine check rejected a new template where the step is sound.
+
+        A feature that translation tracking followed (forward-backward check passed)
+        but whose first appearance no longer matches is kept when its window changed
+        little over this one step: the normalised windows at its previous position in
+        the previous frame and at its new position in this frame must agree within
+        `max_dissimilarity` (noise removed as in the affine check). Its template is then
+        taken afresh from this frame (affine warp reset), as when a feature is
+        detected; a sudden change (an occlusion, a jump to another surface) still ends
+        the track. `status` is updated in place.
+        """
+        p = self.params
+        rows = np.flatnonzero((status == _k.LARGE_DISSIMILARITY) | (status == _k.BAD_AFFINE))
+        if not len(rows):
+            return
+        f = self._f
+        before = _sample_windows(prev, old[rows], p.affine_window_size // 2)
+        after = _sample_windows(cur, f.pos[rows], p.affine_window_size // 2)
+        diss = np.sqrt(np.mean((before[0] - after[0]) ** 2, axis=1, dtype=np.float64))
+        sigma2_prev = _noise_sigma(prev.level0) ** 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            noise2 = sigma2_prev / before[4] ** 2 + sigma2 / after[4] ** 2
+        excess = np.sqrt(np.maximum(diss**2 - np.nan_to_num(noise2, nan=0.0), 0.0))
+        good = _usable_templates(after[3], after[4]) & (excess <= p.reseed_dissimilarity)
+        if not good.any():
+            return
+        rows, (tpl, tgx, tgy, hess, spread) = rows[good], (a[good] for a in after)
+        m = len(rows)
+        hinv = np.linalg.inv(hess).reshape(m, 36)
+        eye = np.tile(np.array([1.0, 0.0, 0.0, 1.0]), (m, 1))
+        f.assign(rows, _Features(f.ids[rows], f.pos[rows], eye, tpl, tgx, tgy, hinv, spread))
+        status[rows] = _k.TRACKED
+        self.reseeded += m
 
     def _replenish(self, cur: _Pyramid) -> None:
         p = self.params
-        room = p.max_features - len(self._ids)
+        room = p.max_features - len(self._f)
         if room <= 0:
             return
         half = max(p.window_size, p.affine_window_size) // 2
@@ -479,41 +587,21 @@ class KLTTracker:
             p.corner_method,
             0.04,
             None,
-            self._pos,
+            self._f.pos,
             half,
             True,
         ).astype(np.float64)
         if len(corners) == 0:
             return
-        h, w = cur.level0.shape
         m = len(corners)
-        tpl = np.empty((m, self._npix()), np.float32)
-        tgx = np.empty((m, self._npix()), np.float32)
-        tgy = np.empty((m, self._npix()), np.float32)
-        hess = np.empty((m, 36), np.float64)
-        spread = np.empty(m, np.float64)
         if not p.affine_check:
-            self._add_features(corners, tpl, tgx, tgy, np.zeros((m, 36)), np.zeros(m))
+            npix = self._npix()
+            empty = np.empty((m, npix), np.float32)
+            self._add_features(corners, empty, empty, empty, np.zeros((m, 36)), np.zeros(m))
             return
-        gx, gy = cur.gradients()
-        _k.sample_templates(
-            cur.image,
-            gx,
-            gy,
-            h,
-            w,
-            p.affine_window_size // 2,
-            corners,
-            tpl,
-            tgx,
-            tgy,
-            hess,
-            spread,
-        )
-        hess = hess.reshape(m, 6, 6)
+        tpl, tgx, tgy, hess, spread = _sample_windows(cur, corners, p.affine_window_size // 2)
         # a template must have contrast and a well-conditioned affine Hessian
-        cond = np.linalg.cond(hess) if m else np.zeros(0)
-        ok = (spread > 1e-4) & (cond < 1e8)
+        ok = _usable_templates(hess, spread)
         corners, tpl, tgx, tgy, hess = corners[ok], tpl[ok], tgx[ok], tgy[ok], hess[ok]
         spread = spread[ok]
         m = len(corners)
@@ -523,16 +611,10 @@ class KLTTracker:
     def _add_features(self, corners, tpl, tgx, tgy, hinv, spread) -> None:
         """Append new features (positions and their affine-check templates)."""
         m = len(corners)
-        self._ids = np.concatenate([self._ids, np.arange(self._next_id, self._next_id + m)])
+        ids = np.arange(self._next_id, self._next_id + m)
         self._next_id += m
-        self._pos = np.concatenate([self._pos, corners])
         eye = np.tile(np.array([1.0, 0.0, 0.0, 1.0]), (m, 1))
-        self._affine = np.concatenate([self._affine, eye])
-        self._templates = np.concatenate([self._templates, tpl])
-        self._tgx = np.concatenate([self._tgx, tgx])
-        self._tgy = np.concatenate([self._tgy, tgy])
-        self._hinv = np.concatenate([self._hinv, hinv])
-        self._spread = np.concatenate([self._spread, spread])
+        self._f.extend(_Features(ids, corners, eye, tpl, tgx, tgy, hinv, spread))
 
     def tracks(self) -> Tracks:
         """All trajectories so far, one column per feature ever tracked.
