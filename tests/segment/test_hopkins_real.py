@@ -5,10 +5,8 @@ import pytest
 
 from motion4d.io.hopkins import find_trajectory_files, read_hopkins
 from motion4d.segment import (
-    eigengap_num_clusters,
     misclassification_error,
     segment_tracks,
-    spectral_clustering,
 )
 
 SEQUENCES = ["three-cars_g12", "arm", "three-cars"]
@@ -42,8 +40,9 @@ def test_number_of_motions_estimated_on_real_sequences(hopkins):
 def test_ssc_on_the_whole_development_subset(hopkins):
     """Locks in the benchmark numbers of SSC (the default) on all 24 sequences.
 
-    Measured (2-core CPU, 2026-12-14): 0.89 % mean and 1.48 % on three motions with
-    the number of motions given; 3.67 % with it estimated (3 of 24 counts wrong).
+    Measured (2-core CPU, 2026-12-14, SSC alone): 0.89 % mean and 1.48 % on three motions
+    with the number of motions given; 3.67 % with it estimated (3 of 24 counts wrong).
+    With the geometric kernel (2026-12-17): see benchmarks/RESULTS.md.
     """
     files = [f for f in find_trajectory_files(hopkins) if f.name.endswith("_truth.mat")]
     assert len(files) >= 20
@@ -55,11 +54,9 @@ def test_ssc_on_the_whole_development_subset(hopkins):
         given.append(misclassification_error(seq.labels, res.labels))
         if k == 3:
             three.append(given[-1])
-        # the estimated-k path of segment_ssc, on the same affinity
-        k_est = eigengap_num_clusters(res.affinity)
-        wrong_k += k_est != k
-        labels, _ = spectral_clustering(res.affinity, k_est, rng=0)
-        estimated.append(misclassification_error(seq.labels, labels))
+        est = segment_tracks(seq.tracks, method="ssc", rng=0)
+        wrong_k += est.num_motions != k
+        estimated.append(misclassification_error(seq.labels, est.labels))
     assert np.mean(given) <= 0.012
     assert np.mean(three) <= 0.02
     assert np.mean(estimated) <= 0.045

@@ -128,3 +128,24 @@ def test_numpy_admm_step_equals_the_numba_kernel():
         outs.append((err, colsum, w, r, uu))
     for a, b in zip(*outs, strict=True):
         assert np.allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+def test_geometric_kernel_is_added_and_can_be_switched_off():
+    d = make_multibody_trajectories(20, (25, 20), noise=2e-3, rng=5)
+    plain = segment_ssc(d.tracks, 2, geometric_model=None, rng=0)
+    w = d.tracks.to_measurement_matrix()
+    assert np.allclose(plain.affinity, ssc_affinity(w))
+    both = segment_ssc(d.tracks, 2, geometric_max_fit=np.inf, rng=0)
+    assert both.affinity.shape == (45, 45) and not np.allclose(both.affinity, plain.affinity)
+    # a kernel whose model does not explain the motion well enough is not added
+    gated = segment_ssc(d.tracks, 2, geometric_max_fit=0.0, rng=0)
+    assert gated.info["geometric_fit"] > 0 and np.allclose(gated.affinity, plain.affinity)
+    # SSC scaled to 1 plus 4 x the kernel graph scaled to 1
+    assert 1.0 < both.affinity.max() <= 5.0 + 1e-9
+    # (an independent random affine camera per frame: no two-view model holds exactly,
+    # so the forced kernel is not expected to be exact here)
+    assert misclassification_error(d.labels, both.labels) <= 0.1
+    with pytest.raises(ValueError, match="geometric_weight"):
+        segment_ssc(d.tracks, 2, geometric_weight=-1.0)
+    with pytest.raises(ValueError, match="model"):
+        segment_ssc(d.tracks, 2, geometric_model="plane")

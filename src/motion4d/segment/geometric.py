@@ -23,12 +23,40 @@ References
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from motion4d.segment.subspace import measurement_matrix
 from motion4d.types import Tracks
 
-__all__ = ["GEOMETRIC_MODELS", "geometric_affinity", "knn_sparsify"]
+__all__ = [
+    "GEOMETRIC_MODELS",
+    "GeometricKernel",
+    "geometric_affinity",
+    "geometric_kernel",
+    "knn_sparsify",
+]
+
+
+class GeometricKernel(NamedTuple):
+    """A geometric kernel and how well its two-view model explains the motion.
+
+    Attributes
+    ----------
+    affinity : ndarray of shape (N, N)
+        The averaged ordered residual kernel (see `geometric_affinity`).
+    fit : float
+        Median over the frame pairs of median_i c_i / median_i |p2_i - p1_i|, where c_i
+        is point i's transfer error under the last of the hypotheses it keeps (the
+        kernel's cut), relative to the typical displacement (normalised coordinates).
+        Near 0 when the model explains the motion; near 1 or above when it does not
+        (or nothing moves).
+    """
+
+    affinity: np.ndarray
+    fit: float
+
 
 #: Two-view models: name -> number of correspondences of a minimal sample.
 GEOMETRIC_MODELS = {"affine": 3, "homography": 4}
@@ -100,10 +128,32 @@ def _pair_kernel(
     best = np.argpartition(r, count - 1, axis=1)[:, :count]
     b = np.zeros((n, num_hypotheses), dtype=np.float32)
     np.put_along_axis(b, best, 1.0, axis=1)
-    return (b @ b.T).astype(np.float64) / count
+    moved = float(np.median(np.linalg.norm(p2 - p1, axis=1)))
+    # the residual at the kernel's cut (the count-th best hypothesis): a point's own
+    # sample fits it exactly, so the best one says nothing
+    cut = np.take_along_axis(r, best, axis=1).max(axis=1)
+    fit = float(np.median(cut)) / moved if moved > 0 else np.inf
+    return (b @ b.T).astype(np.float64) / count, fit
 
 
-def geometric_affinity(
+def geometric_affinity(tracks: Tracks | np.ndarray, **options: object) -> np.ndarray:
+    """Ordered-residual-kernel affinity of trajectories (`geometric_kernel`'s affinity).
+
+    Parameters
+    ----------
+    tracks : Tracks or ndarray of shape (2F, N)
+        Complete trajectories.
+    **options
+        Keyword options of `geometric_kernel`.
+
+    Returns
+    -------
+    ndarray of shape (N, N), float64
+    """
+    return geometric_kernel(tracks, **options).affinity
+
+
+def geometric_kernel(
     tracks: Tracks | np.ndarray,
     *,
     model: str = "homography",
@@ -113,8 +163,8 @@ def geometric_affinity(
     neighbours: int = 10,
     top: float = 0.1,
     rng: int | np.random.Generator | None = None,
-) -> np.ndarray:
-    """Ordered-residual-kernel affinity of trajectories under a two-view model [1]_ [2]_.
+) -> GeometricKernel:
+    """Ordered-residual kernel of trajectories under a two-view model [1]_ [2]_.
 
     For `num_pairs` pairs of frames (t, t + g), g = max(1, round(gap F)), spread evenly
     over the F frames, `num_hypotheses` models are fitted to minimal samples (a random
@@ -145,8 +195,8 @@ def geometric_affinity(
 
     Returns
     -------
-    ndarray of shape (N, N), float64
-        Symmetric, in [0, 1], zero diagonal.
+    GeometricKernel
+        The affinity (N, N), symmetric, in [0, 1], zero diagonal, and the model's fit.
 
     Raises
     ------
@@ -175,13 +225,16 @@ def geometric_affinity(
     starts = np.unique(np.linspace(0, frames - 1 - g, num=num_pairs).round().astype(int))
     pts = w.reshape(frames, 2, n).transpose(0, 2, 1)  # (F, N, 2)
     total = np.zeros((n, n))
+    fits = []
     for t in starts:
         p1, p2 = _normalize(pts[t]), _normalize(pts[t + g])
-        total += _pair_kernel(p1, p2, model, num_hypotheses, neighbours, top, gen)
+        kernel, fit = _pair_kernel(p1, p2, model, num_hypotheses, neighbours, top, gen)
+        total += kernel
+        fits.append(fit)
     total /= len(starts)
     total = 0.5 * (total + total.T)
     np.fill_diagonal(total, 0.0)
-    return total
+    return GeometricKernel(total, float(np.median(fits)))
 
 
 def knn_sparsify(affinity: np.ndarray, neighbours: int) -> np.ndarray:

@@ -12,12 +12,13 @@ split by spectral clustering; when the number of motions is not given it is
 read from the affinity's spectrum (`eigengap_num_clusters`).
 
 SSC is the default trajectory segmentation method (first in
-`motion4d.segment.METHODS`): on the Hopkins 155 development subset (24
-sequences, 2-core CPU) it has the lowest misclassification error of the
-methods here with the number of motions given (0.89 % mean, 1.48 % on three
-motions, against RSIM's 1.52 % and 2.56 %) and when it is estimated (3.67 %
-against RSIM's 4.95 %), at a median of about 0.1 s per sequence, and it
-accepts incomplete trajectories (after a low-rank completion) like RSIM.
+`motion4d.segment.METHODS`). By default its affinity is combined with a two-view
+geometric kernel (the affine ordered residual kernel of `motion4d.segment.geometric`,
+kernel addition as in Xu, Cheong and Li [2]_): on the Hopkins 155 development subset
+(24 sequences) that lowers the leave-one-sequence-out misclassification with the number
+of motions given from 0.89 % (SSC alone) to 0.64 % (1.48 % -> 1.23 % on three motions;
+benchmarks/hopkins155_loo.py). It accepts incomplete trajectories (after a low-rank
+completion) like RSIM.
 
 References
 ----------
@@ -46,7 +47,7 @@ __all__ = ["segment_ssc", "ssc_affinity", "ssc_coefficients"]
 #: Default geometric kernel of `segment_ssc` (model, weight, neighbours), chosen by
 #: leave-one-sequence-out on the Hopkins 155 development subset.
 GEOMETRIC_MODEL: str | None = "affine"
-GEOMETRIC_WEIGHT = 1.0
+GEOMETRIC_WEIGHT = 4.0
 GEOMETRIC_NEIGHBOURS = 10
 
 
@@ -293,6 +294,7 @@ def segment_ssc(
     geometric_model: str | None = GEOMETRIC_MODEL,
     geometric_weight: float = GEOMETRIC_WEIGHT,
     geometric_neighbours: int = GEOMETRIC_NEIGHBOURS,
+    geometric_max_fit: float = 0.5,
     rng: int | np.random.Generator | None = None,
 ) -> SegmentationResult:
     """Segment trajectories by Sparse Subspace Clustering [1]_, with a geometric kernel.
@@ -304,6 +306,8 @@ def segment_ssc(
     explains them as well as by the subspace they span. The default weight, model and
     neighbourhood were chosen by leave-one-sequence-out on the Hopkins 155 development
     subset (benchmarks/hopkins155_loo.py); ``geometric_model=None`` is plain SSC.
+    The kernel is skipped where its model does not explain the motion
+    (`geometric_max_fit`).
 
     Parameters
     ----------
@@ -312,8 +316,9 @@ def segment_ssc(
         least-squares completion (`complete_low_rank`; 4 max_motions when k is
         estimated), as RSIM does.
     num_motions : int or None
-        Number of motions; estimated from the SSC affinity by its relative
-        eigengap (`motion4d.segment.eigengap_num_clusters`) when None.
+        Number of motions; estimated from the SSC affinity (before the geometric
+        kernel is added) by its relative eigengap
+        (`motion4d.segment.eigengap_num_clusters`) when None.
     alpha : float, default 800.0
         Noise-term weight and ADMM penalty (see `ssc_coefficients`).
     affine : bool, default True
@@ -334,6 +339,12 @@ def segment_ssc(
         Weight of the geometric kernel relative to the SSC affinity (>= 0).
     geometric_neighbours : int
         Neighbours per trajectory kept in the geometric kernel's graph.
+    geometric_max_fit : float, default 0.5
+        The kernel is added only where its two-view model explains the motion:
+        `GeometricKernel.fit` (transfer error at the kernel's cut relative to the
+        typical displacement) at most this. Hopkins sequences give 0.01-0.38; 3-D bodies
+        seen by an independent random affine camera in every frame (no two-view model
+        holds) 0.3-0.8. It goes to ``info["geometric_fit"]``.
     rng : int, Generator or None
         Seeds the kernel's hypothesis sampling and spectral clustering's k-means.
 
@@ -359,16 +370,19 @@ def segment_ssc(
     if not geometric_weight >= 0:
         raise ValueError(f"geometric_weight must be >= 0; got {geometric_weight}")
     a = ssc_affinity(w, alpha=alpha, affine=affine, outliers=outliers, keep=keep, num_iter=num_iter)
-    if geometric_model is not None and geometric_weight > 0 and w.shape[0] >= 4:
-        from motion4d.segment.geometric import geometric_affinity, knn_sparsify
-
-        g = geometric_affinity(w, model=geometric_model, rng=gen)
-        a = a / max(float(a.max()), 1e-300) + geometric_weight * knn_sparsify(
-            g, geometric_neighbours
-        ) / max(float(g.max()), 1e-300)
-    if k is None:
+    if k is None:  # from the SSC affinity: the combined one estimates k worse (LOO)
         k = eigengap_num_clusters(a, max_clusters=max_motions)
+    info: dict = {"estimated_k": estimated}
+    if geometric_model is not None and geometric_weight > 0 and k > 1:
+        from motion4d.segment.geometric import geometric_kernel, knn_sparsify
+
+        g, fit = geometric_kernel(w, model=geometric_model, rng=gen)
+        info["geometric_fit"] = fit
+        if fit <= geometric_max_fit:
+            a = a / max(float(a.max()), 1e-300) + geometric_weight * knn_sparsify(
+                g, geometric_neighbours
+            ) / max(float(g.max()), 1e-300)
     if k == 1:
         return SegmentationResult(np.zeros(n, dtype=np.int64), 1, "ssc", affinity=a)
     labels, _ = _spectral(a, k, gen)
-    return SegmentationResult(labels, k, "ssc", affinity=a, info={"estimated_k": estimated})
+    return SegmentationResult(labels, k, "ssc", affinity=a, info=info)
