@@ -37,6 +37,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/segmentation.py --data $(DATA) | tee bench_out/segmentation.md
 	$(BIN)/python benchmarks/raster.py | tee bench_out/raster.md
 	$(BIN)/python benchmarks/fourd.py | tee bench_out/fourd.md
+	$(BIN)/python benchmarks/hopkins155_loo.py --data $(DATA)/hopkins155 --neighbours 10 | tee bench_out/hopkins155_loo.md
+	$(BIN)/python benchmarks/startup.py --data $(DATA) | tee bench_out/startup.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
