@@ -87,9 +87,9 @@ class OpenCVKLT:
 
     def tracks(self) -> Tracks:
         """All trajectories so far."""
-        from motion4d.track.klt import _history_to_tracks
+        from motion4d.track._common import history_to_tracks
 
-        return _history_to_tracks(self.history, self.next_id)
+        return history_to_tracks(self.history, self.next_id)
 
 
 def _ours(**options: object) -> KLTTracker:

@@ -15,8 +15,12 @@ from motion4d.io.flo import (
 from motion4d.io.hopkins import (
     HopkinsSequence,
     find_trajectory_files,
+    from_hopkins,
+    load_hopkins,
     read_hopkins,
     read_trajectories,
+    save_hopkins,
+    to_hopkins,
 )
 from motion4d.io.image import fit_size, read_image, resize_images, write_image
 from motion4d.io.ply import GaussianPly, read_gaussian_ply, write_gaussian_ply
@@ -28,6 +32,7 @@ from motion4d.io.scene import (
     read_transforms,
     write_transforms,
 )
+from motion4d.io.tracks import complete_tracks, load_tracks, save_tracks
 from motion4d.io.video import VideoReader, VideoWriter, read_frames
 
 __all__ = [
@@ -39,10 +44,14 @@ __all__ = [
     "VideoWriter",
     "atomic_path",
     "check_output_path",
+    "complete_tracks",
     "find_trajectory_files",
     "find_transforms",
     "fit_size",
+    "from_hopkins",
+    "load_hopkins",
     "load_split_images",
+    "load_tracks",
     "read_flo",
     "read_flow",
     "read_frames",
@@ -53,6 +62,9 @@ __all__ = [
     "read_trajectories",
     "read_transforms",
     "resize_images",
+    "save_hopkins",
+    "save_tracks",
+    "to_hopkins",
     "write_flo",
     "write_flow",
     "write_gaussian_ply",

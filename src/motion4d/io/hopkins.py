@@ -4,8 +4,9 @@ A Hopkins 155 sequence [1]_ is a MATLAB file ``<name>_truth.mat`` holding the
 homogeneous image points ``x`` (3 x P x F, normalized by the intrinsics), the
 same points in pixels ``y`` and the ground-truth motion label ``s`` (P x 1,
 values 1..k) of every trajectory. `read_hopkins` turns one into `Tracks` plus
-0-based labels; `read_trajectories` also reads the tracks ``.npz`` layout of
-`motion4d.types.Tracks` (``points`` (F, N, 2) and ``visible`` (F, N)).
+0-based labels, `to_hopkins` / `save_hopkins` write tracks in that layout and
+`from_hopkins` / `load_hopkins` read them back in pixels; `read_trajectories` reads
+either a Hopkins file or the tracks ``.npz`` layout (`motion4d.io.tracks`).
 
 References
 ----------
@@ -16,19 +17,24 @@ References
 from __future__ import annotations
 
 import os
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from motion4d.io.atomic import atomic_path
+from motion4d.io.tracks import check_labels, check_tracks, complete_tracks, load_tracks
 from motion4d.types import Tracks
 
 __all__ = [
     "HopkinsSequence",
     "find_trajectory_files",
+    "from_hopkins",
+    "load_hopkins",
     "read_hopkins",
     "read_trajectories",
+    "save_hopkins",
+    "to_hopkins",
 ]
 
 _COORDINATES = ("normalized", "pixels")
@@ -167,35 +173,6 @@ def read_hopkins(
     )
 
 
-def _read_tracks_npz(p: Path) -> tuple[Tracks, np.ndarray | None]:
-    try:
-        with np.load(str(p), allow_pickle=False) as npz:
-            files = set(npz.files)
-            if "points" not in files:
-                raise ValueError(f"{str(p)!r} has no array 'points' (F, N, 2)")
-            points = np.asarray(npz["points"])
-            visible = np.asarray(npz["visible"]) if "visible" in files else None
-            labels = np.asarray(npz["labels"]) if "labels" in files else None
-    except ValueError:
-        raise
-    except (OSError, EOFError, zipfile.BadZipFile, KeyError) as err:
-        raise ValueError(f"{str(p)!r} is not a readable tracks npz file: {err}") from None
-    if not np.issubdtype(points.dtype, np.floating):
-        raise ValueError(f"{str(p)!r}: 'points' must be a float array; got dtype {points.dtype}")
-    if visible is None:
-        if points.ndim != 3:
-            raise ValueError(f"{str(p)!r}: 'points' must have shape (F, N, 2); got {points.shape}")
-        visible = np.isfinite(points).all(axis=-1)
-    if visible.dtype != np.bool_:
-        raise ValueError(f"{str(p)!r}: 'visible' must be a bool array; got dtype {visible.dtype}")
-    tracks = Tracks(points, visible)
-    if labels is not None:
-        if labels.shape != (tracks.num_points,) or not np.issubdtype(labels.dtype, np.integer):
-            raise ValueError(f"{str(p)!r}: 'labels' must be (N,) integers; got {labels.shape}")
-        labels = labels.astype(np.int64)
-    return tracks, labels
-
-
 def read_trajectories(
     path: str | os.PathLike[str], *, coordinates: str = "normalized"
 ) -> tuple[Tracks, np.ndarray | None]:
@@ -231,7 +208,7 @@ def read_trajectories(
         seq = read_hopkins(p, coordinates=coordinates)
         return seq.tracks, seq.labels
     if suffix == ".npz":
-        return _read_tracks_npz(p)
+        return load_tracks(p, return_labels=True)
     raise ValueError(f"path must be a .mat or .npz trajectory file; got {str(p)!r}")
 
 
@@ -258,3 +235,141 @@ def find_trajectory_files(root: str | os.PathLike[str]) -> list[Path]:
     if not r.is_dir():
         raise FileNotFoundError(f"input not found: {str(r)!r}")
     return sorted(f for f in r.rglob("*") if f.is_file() and f.suffix.lower() in (".mat", ".npz"))
+
+
+def to_hopkins(
+    tracks: Tracks,
+    labels: np.ndarray | None = None,
+    *,
+    K: np.ndarray | None = None,
+    complete_only: bool = False,
+    width: int | None = None,
+    height: int | None = None,
+) -> dict[str, np.ndarray]:
+    """Convert tracks to the arrays of a Hopkins 155 ``_truth.mat`` file.
+
+    Parameters
+    ----------
+    tracks : Tracks
+        Pixel trajectories.
+    labels : ndarray of shape (N,), int, optional
+        0-based motion labels (written 1-based as ``s``); all zeros by default.
+    K : ndarray of shape (3, 3), optional
+        Intrinsics; ``x = K^-1 y``. The identity by default.
+    complete_only : bool, default False
+        Keep only the trajectories visible in every frame (Hopkins has no
+        missing data); otherwise incomplete tracks are an error.
+    width, height : int, optional
+        Frame size, stored when given.
+
+    Returns
+    -------
+    dict
+        ``x`` and ``y`` (3, P, F) float64, ``s`` (P, 1) float64, ``K`` (3, 3) and
+        optionally ``width``, ``height``.
+
+    Raises
+    ------
+    ValueError
+        If some trajectories are incomplete (and `complete_only` is False), none is
+        complete, labels are negative or K is not invertible.
+    """
+    tracks = check_tracks(tracks)
+    lab = check_labels(labels, tracks.num_points)
+    keep = complete_tracks(tracks)
+    if len(keep) < tracks.num_points and not complete_only:
+        raise ValueError(
+            f"tracks must be visible in every frame for the Hopkins layout; "
+            f"{tracks.num_points - len(keep)} of {tracks.num_points} are not "
+            "(use complete_only=True to drop them)"
+        )
+    if len(keep) == 0:
+        raise ValueError("no trajectory is visible in every frame")
+    if lab is None:
+        lab = np.zeros(tracks.num_points, np.int64)
+    if lab.min() < 0:
+        raise ValueError("labels must be >= 0 for the Hopkins layout (no outliers)")
+    k = np.eye(3) if K is None else np.asarray(K, dtype=np.float64)
+    if k.shape != (3, 3) or not np.isfinite(k).all() or abs(np.linalg.det(k)) < 1e-12:
+        raise ValueError(f"K must be an invertible (3, 3) matrix; got shape {k.shape}")
+    pts = tracks.points[:, keep].astype(np.float64)  # (F, P, 2)
+    y = np.concatenate([pts, np.ones((*pts.shape[:2], 1))], axis=2).transpose(2, 1, 0)
+    x = np.einsum("ij,jpf->ipf", np.linalg.inv(k), y)
+    x = x / x[2:3]
+    out = {"x": x, "y": y, "s": (lab[keep] + 1).astype(np.float64)[:, None], "K": k}
+    if width is not None:
+        out["width"] = np.array([[int(width)]], np.float64)
+    if height is not None:
+        out["height"] = np.array([[int(height)]], np.float64)
+    return out
+
+
+def from_hopkins(data: dict[str, np.ndarray]) -> tuple[Tracks, np.ndarray | None]:
+    """Tracks (pixels, from ``y``) and 0-based labels from Hopkins arrays (see `to_hopkins`).
+
+    Raises
+    ------
+    ValueError
+        If ``y`` is missing or not a (3, P, F) array with a nonzero third row.
+    """
+    if "y" not in data:
+        raise ValueError("Hopkins data must hold 'y' (3, P, F pixel points)")
+    y = np.asarray(data["y"])
+    if y.dtype == object or not np.issubdtype(y.dtype, np.number):
+        raise ValueError(f"'y' must be numeric; got dtype {y.dtype}")
+    if y.ndim == 2 and y.shape[0] == 3:
+        y = y[:, :, None]
+    if y.ndim != 3 or y.shape[0] != 3:
+        raise ValueError(f"'y' must have shape (3, P, F); got {y.shape}")
+    w = y[2].astype(np.float64)
+    if not np.isfinite(w).all() or np.any(np.abs(w) < 1e-12):
+        raise ValueError("the third row of 'y' must be finite and nonzero")
+    pts = (y[:2] / w).transpose(2, 1, 0)
+    if not np.isfinite(pts).all():
+        raise ValueError("'y' contains NaN or infinite points")
+    tracks = Tracks(pts.astype(np.float32), np.ones(pts.shape[:2], bool))
+    labels = None
+    if "s" in data:
+        s = np.asarray(data["s"], dtype=np.float64).reshape(-1)
+        if s.size != tracks.num_points or np.any(s != np.round(s)) or s.min() < 1:
+            raise ValueError("'s' must hold one integer label >= 1 per trajectory")
+        labels = s.astype(np.int64) - 1
+    return tracks, labels
+
+
+def save_hopkins(
+    path: str | os.PathLike[str],
+    tracks: Tracks,
+    labels: np.ndarray | None = None,
+    **options: object,
+) -> Path:
+    """Write tracks as a Hopkins 155 ``.mat`` file, atomically (options of `to_hopkins`).
+
+    Raises
+    ------
+    ValueError
+        If `path` does not end in ``.mat`` or `to_hopkins` rejects the tracks.
+    """
+    from scipy import io as sio
+
+    p = Path(path)
+    if p.suffix.lower() != ".mat":
+        raise ValueError(f"Hopkins output must be a .mat path; got {str(p)!r}")
+    data = to_hopkins(tracks, labels, **options)
+    with atomic_path(p, "hopkins") as tmp:
+        sio.savemat(str(tmp), data)
+    return p
+
+
+def load_hopkins(path: str | os.PathLike[str]) -> tuple[Tracks, np.ndarray | None]:
+    """Read pixel trajectories and 0-based labels from a Hopkins 155 ``.mat`` file.
+
+    Raises
+    ------
+    FileNotFoundError
+        If `path` does not exist.
+    ValueError
+        If the file is not a readable MAT file in the Hopkins layout.
+    """
+    seq = read_hopkins(path, coordinates="pixels")
+    return seq.tracks, seq.labels

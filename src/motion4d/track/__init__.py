@@ -14,6 +14,8 @@ from functools import partial
 
 import numpy as np
 
+from motion4d.io.hopkins import from_hopkins, load_hopkins, save_hopkins, to_hopkins
+from motion4d.io.tracks import complete_tracks, load_tracks, save_tracks
 from motion4d.track.corners import (
     CORNER_METHODS,
     detect_corners,
@@ -37,15 +39,6 @@ from motion4d.track.matching import (
 )
 from motion4d.track.overlay import draw_tracks, track_colors, write_overlay
 from motion4d.track.particles import ParticleParams, ParticleTracker, track_particles
-from motion4d.track.tracks_io import (
-    complete_tracks,
-    from_hopkins,
-    load_hopkins,
-    load_tracks,
-    save_hopkins,
-    save_tracks,
-    to_hopkins,
-)
 from motion4d.types import Tracks
 
 

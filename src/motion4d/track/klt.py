@@ -53,12 +53,12 @@ from __future__ import annotations
 import itertools
 import os
 from collections.abc import Iterable
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from motion4d.track import _klt_kernels as _k
-from motion4d.track._common import check_frame, feed_frames
+from motion4d.track._common import StreamingTracker, feed_frames, resolve_params
 from motion4d.track.corners import CORNER_METHODS, _detect
 from motion4d.types import Tracks
 
@@ -194,19 +194,6 @@ class KLTParams:
             raise ValueError(
                 f"corner_method must be one of {CORNER_METHODS}; got {self.corner_method!r}"
             )
-
-
-def _params(params: KLTParams | None, options: dict) -> KLTParams:
-    p = KLTParams() if params is None else params
-    if not isinstance(p, KLTParams):
-        raise TypeError(f"params must be a KLTParams; got {type(p).__name__}")
-    if options:
-        known = {f.name for f in fields(KLTParams)}
-        bad = sorted(set(options) - known)
-        if bad:
-            raise TypeError(f"unknown KLT option(s) {bad}; known: {sorted(known)}")
-        p = replace(p, **options)
-    return p
 
 
 class _Pyramid:
@@ -401,7 +388,7 @@ class _Features:
             getattr(self, f.name)[rows] = getattr(other, f.name)
 
 
-class KLTTracker:
+class KLTTracker(StreamingTracker):
     """Streaming KLT tracker: call `update` with each frame, then `tracks`.
 
     Parameters
@@ -434,15 +421,12 @@ class KLTTracker:
     """
 
     def __init__(self, params: KLTParams | None = None, **options: object) -> None:
-        self.params = _params(params, options)
-        self.num_frames = 0
+        super().__init__()
+        self.params = resolve_params(params, KLTParams, options, "KLT")
         self.lost_counts = {name: 0 for code, name in STATUS_NAMES.items() if code}
-        self._shape: tuple[int, int] | None = None
         self._prev: _Pyramid | None = None
         self._f = _Features.empty(self._npix())
         self.reseeded = 0
-        self._next_id = 0
-        self._history: list[tuple[np.ndarray, np.ndarray]] = []
 
     def _npix(self) -> int:
         # templates are kept only for the affine check
@@ -479,9 +463,7 @@ class KLTTracker:
         ValueError
             If `frame` is not an image or its size differs from the first frame's.
         """
-        img = check_frame(frame, self._shape, self.num_frames)
-        if self._shape is None:
-            self._shape = img.shape
+        img = self._check_next(frame)
         p = self.params
         cur = _Pyramid(np.ascontiguousarray(img), p.num_levels, p.window_size)
         if self._prev is not None and len(self._f):
@@ -489,8 +471,7 @@ class KLTTracker:
         if self.num_frames == 0 or (p.detect_interval and self.num_frames % p.detect_interval == 0):
             self._replenish(cur)
         self._prev = cur
-        self._history.append((self._f.ids.copy(), self._f.pos.astype(np.float32)))
-        self.num_frames += 1
+        self._record(self._f.ids, self._f.pos)
         return self._f.ids.copy(), self._f.pos.copy()
 
     def _drop(self, keep: np.ndarray, status: np.ndarray) -> None:
@@ -611,42 +592,9 @@ class KLTTracker:
     def _add_features(self, corners, tpl, tgx, tgy, hinv, spread) -> None:
         """Append new features (positions and their affine-check templates)."""
         m = len(corners)
-        ids = np.arange(self._next_id, self._next_id + m)
-        self._next_id += m
+        ids = self._new_ids(m)
         eye = np.tile(np.array([1.0, 0.0, 0.0, 1.0]), (m, 1))
         self._f.extend(_Features(ids, corners, eye, tpl, tgx, tgy, hinv, spread))
-
-    def tracks(self) -> Tracks:
-        """All trajectories so far, one column per feature ever tracked.
-
-        Returns
-        -------
-        Tracks
-            F = `num_frames` frames, N = number of features detected so far;
-            NaN / not visible before a feature's birth and after its death.
-        """
-        return _history_to_tracks(self._history, self._next_id)
-
-
-def _history_to_tracks(
-    history: list[tuple[np.ndarray, np.ndarray]], num_points: int, *, min_length: int = 1
-) -> Tracks:
-    """Tracks from per-frame (ids, positions); ids seen in fewer than `min_length` frames go."""
-    counts = np.zeros(num_points, np.int64)
-    for ids, _ in history:
-        counts[ids] += 1
-    kept = np.flatnonzero(counts >= max(int(min_length), 1))
-    column = np.full(num_points, -1, np.int64)
-    column[kept] = np.arange(len(kept))
-    f = len(history)
-    pts = np.full((f, len(kept), 2), np.nan, np.float32)
-    vis = np.zeros((f, len(kept)), bool)
-    for t, (ids, pos) in enumerate(history):
-        col = column[ids]
-        sel = col >= 0
-        pts[t, col[sel]] = pos[sel]
-        vis[t, col[sel]] = True
-    return Tracks(pts, vis)
 
 
 def track_klt(

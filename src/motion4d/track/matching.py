@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from motion4d._validate import check_image, check_positive
-from motion4d.track._common import check_frame, feed_frames
+from motion4d.track._common import StreamingTracker, feed_frames
 from motion4d.types import Tracks
 
 __all__ = [
@@ -318,7 +318,7 @@ def match_features(
     return MatchResult(p0, p1, res.inliers.copy(), res.model, idx)
 
 
-class DescriptorTracker:
+class DescriptorTracker(StreamingTracker):
     """Streaming tracks from frame-to-frame descriptor matches.
 
     In each frame features are detected and matched with those of the previous
@@ -367,12 +367,9 @@ class DescriptorTracker:
         self.threshold = float(threshold)
         self.max_models = int(max_models)
         self._rng = np.random.default_rng(rng)
-        self.num_frames = 0
-        self._shape: tuple[int, ...] | None = None
+        super().__init__()
         self._prev: Features | None = None
         self._prev_ids = np.zeros(0, np.int64)
-        self._next_id = 0
-        self._history: list[tuple[np.ndarray, np.ndarray]] = []
 
     def update(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Match the features of `frame` with the previous frame's.
@@ -383,9 +380,7 @@ class DescriptorTracker:
             Track index of every feature of `frame`.
         points : ndarray of shape (M, 2), float64
         """
-        img = check_frame(frame, self._shape, self.num_frames)
-        if self._shape is None:
-            self._shape = img.shape
+        img = self._check_next(frame)
         feats = detect_features(img, method=self.method, max_features=self.max_features)
         ids = np.full(len(feats), -1, np.int64)
         if self._prev is not None and len(feats) and len(self._prev):
@@ -400,12 +395,10 @@ class DescriptorTracker:
                 idx = idx[self._verified(self._prev.points[idx[:, 0]], feats.points[idx[:, 1]])]
             ids[idx[:, 1]] = self._prev_ids[idx[:, 0]]
         fresh = ids < 0
-        ids[fresh] = np.arange(self._next_id, self._next_id + int(fresh.sum()))
-        self._next_id += int(fresh.sum())
+        ids[fresh] = self._new_ids(int(fresh.sum()))
         self._prev = feats
         self._prev_ids = ids
-        self._history.append((ids, feats.points.astype(np.float32)))
-        self.num_frames += 1
+        self._record(ids, feats.points)
         return ids.copy(), feats.points.copy()
 
     def _verified(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
@@ -426,9 +419,7 @@ class DescriptorTracker:
 
     def tracks(self, *, min_length: int = 2) -> Tracks:
         """Trajectories so far, keeping those seen in at least `min_length` frames."""
-        from motion4d.track.klt import _history_to_tracks
-
-        return _history_to_tracks(self._history, self._next_id, min_length=min_length)
+        return super().tracks(min_length=min_length)
 
 
 def track_descriptors(

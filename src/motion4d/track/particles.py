@@ -47,12 +47,12 @@ References
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from motion4d._validate import check_flow
-from motion4d.track._common import check_frame, feed_frames
+from motion4d.track._common import StreamingTracker, feed_frames, resolve_params
 from motion4d.types import Tracks
 
 __all__ = ["ParticleParams", "ParticleTracker", "track_particles"]
@@ -174,7 +174,7 @@ def _delaunay_edges(pts: np.ndarray) -> np.ndarray:
     return np.unique(e, axis=0).astype(np.int64)
 
 
-class ParticleTracker:
+class ParticleTracker(StreamingTracker):
     """Streaming particle-video tracker: call `update` with each frame, then `tracks`.
 
     Parameters
@@ -201,25 +201,14 @@ class ParticleTracker:
     """
 
     def __init__(self, params: ParticleParams | None = None, **options: object) -> None:
-        p = ParticleParams() if params is None else params
-        if not isinstance(p, ParticleParams):
-            raise TypeError(f"params must be a ParticleParams; got {type(p).__name__}")
-        if options:
-            known = {f.name for f in fields(ParticleParams)}
-            bad = sorted(set(options) - known)
-            if bad:
-                raise TypeError(f"unknown particle option(s) {bad}; known: {sorted(known)}")
-            p = replace(p, **options)
+        super().__init__()
+        p = resolve_params(params, ParticleParams, options, "particle")
         self.params = p
-        self.num_frames = 0
         self.lost_counts = {"occlusion": 0, "left frame": 0, "distortion": 0}
-        self._shape: tuple[int, int] | None = None
         self._prev: np.ndarray | None = None
         self._ids = np.zeros(0, np.int64)
         self._pos = np.zeros((0, 2), np.float64)
         self._vel = np.zeros((0, p.history, 2), np.float64)  # newest last, NaN = unknown
-        self._next_id = 0
-        self._history: list[tuple[np.ndarray, np.ndarray]] = []
 
     def update(
         self,
@@ -244,9 +233,7 @@ class ParticleTracker:
             Trajectory index of each particle in `frame`.
         points : ndarray of shape (M, 2), float64
         """
-        img = check_frame(frame, self._shape, self.num_frames)
-        if self._shape is None:
-            self._shape = img.shape
+        img = self._check_next(frame)
         if (forward is None) != (backward is None):
             raise ValueError("give both forward and backward flows, or neither")
         if self._prev is not None:
@@ -258,8 +245,7 @@ class ParticleTracker:
             self._propagate(fw, bw, img)
         self._insert(img)
         self._prev = img
-        self._history.append((self._ids.copy(), self._pos.astype(np.float32)))
-        self.num_frames += 1
+        self._record(self._ids, self._pos)
         return self._ids.copy(), self._pos.copy()
 
     def _flows(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -422,16 +408,13 @@ class ParticleTracker:
         m = len(pts)
         if m == 0:
             return
-        self._ids = np.concatenate([self._ids, np.arange(self._next_id, self._next_id + m)])
-        self._next_id += m
+        self._ids = np.concatenate([self._ids, self._new_ids(m)])
         self._pos = np.concatenate([self._pos, pts])
         self._vel = np.concatenate([self._vel, np.full((m, p.history, 2), np.nan)])
 
     def tracks(self, *, min_length: int = 2) -> Tracks:
         """Trajectories so far, keeping particles seen in at least `min_length` frames."""
-        from motion4d.track.klt import _history_to_tracks
-
-        return _history_to_tracks(self._history, self._next_id, min_length=min_length)
+        return super().tracks(min_length=min_length)
 
 
 def track_particles(

@@ -3,7 +3,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from motion4d.track import (
+from motion4d.io import (
     complete_tracks,
     from_hopkins,
     load_hopkins,
