@@ -46,6 +46,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/fourd.py | tee bench_out/fourd.md
 	$(BIN)/python benchmarks/stereo.py --data $(DATA)/stereo | tee bench_out/stereo.md
 	$(BIN)/python benchmarks/factorization.py --data $(DATA)/hopkins155 | tee bench_out/factorization.md
+	$(BIN)/python benchmarks/hopkins155_loo.py --data $(DATA)/hopkins155 --neighbours 10 | tee bench_out/hopkins155_loo.md
+	$(BIN)/python benchmarks/startup.py --data $(DATA) | tee bench_out/startup.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

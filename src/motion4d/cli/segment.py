@@ -3,18 +3,31 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-import numpy as np
 import typer
 
-from motion4d.cli.app import UserError, app, check_output_dir, progress_iter
+if TYPE_CHECKING:
+    import numpy as np
+
+from motion4d.cli.app import (
+    FramesOption,
+    StartOption,
+    UserError,
+    app,
+    check_output_dir,
+    describe_range,
+    open_video,
+    progress_iter,
+)
 
 _UNLABELLED_PNG = 255
 
 
 def _palette(num: int) -> np.ndarray:
     """Distinct RGB colours (uint8) for labels 0..num-1; background is dark grey."""
+    import numpy as np
+
     golden = 0.618033988749895
     out = np.zeros((max(num, 1), 3), np.float64)
     out[0] = (0.25, 0.25, 0.25)
@@ -39,6 +52,8 @@ def overlay_labels(frame: np.ndarray, labels: np.ndarray) -> np.ndarray:
     -------
     ndarray of shape (H, W, 3), uint8
     """
+    import numpy as np
+
     lab = np.asarray(labels)
     pal = _palette(int(lab.max()) + 1 if lab.max() >= 0 else 1)
     img = frame.astype(np.float32)
@@ -76,15 +91,22 @@ def segment_command(
     max_side: Annotated[
         int, typer.Option("--max-side", help="Process frames downsampled to this longer side.")
     ] = 640,
+    start: StartOption = 0,
+    num_frames: FramesOption = None,
     list_methods: Annotated[
         bool, typer.Option("--list-methods", help="Print the method names, default first.")
     ] = False,
 ) -> None:
     """Segment every pixel of a video into moving layers.
 
+    ``--start`` and ``--frames`` choose the range of frames to read (labels_00000.png
+    is frame ``--start`` of the video).
+
     Writes one PNG label map per frame (labels_NNNNN.png: 0 = background,
     1..K-1 = objects, 255 = unlabelled) and overlay.mp4.
     """
+    import numpy as np
+
     from motion4d.segment.video import VIDEO_METHODS, segment_video
 
     if list_methods:
@@ -115,12 +137,15 @@ def segment_command(
     if max_side < 8:
         raise UserError(f"--max-side must be >= 8; got {max_side}")
 
-    from motion4d.io import VideoReader, VideoWriter, write_image
+    from motion4d.io import VideoWriter, write_image
 
-    reader = VideoReader(video)
-    frames = list(progress_iter(reader, description="read"))
+    reader = open_video(video, start, num_frames)
+    frames = list(progress_iter(reader, description="read", total=reader.frame_count))
     if len(frames) < 2:
-        raise UserError(f"{video!r} has {len(frames)} frame(s); segmentation needs at least 2")
+        raise UserError(
+            f"{describe_range(video, start, num_frames)} has {len(frames)} frame(s); "
+            "segmentation needs at least 2"
+        )
     result = segment_video(
         frames,
         method=name,

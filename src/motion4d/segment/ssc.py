@@ -12,17 +12,20 @@ split by spectral clustering; when the number of motions is not given it is
 read from the affinity's spectrum (`eigengap_num_clusters`).
 
 SSC is the default trajectory segmentation method (first in
-`motion4d.segment.METHODS`): on the Hopkins 155 development subset (24
-sequences, 2-core CPU) it has the lowest misclassification error of the
-methods here with the number of motions given (0.89 % mean, 1.48 % on three
-motions, against RSIM's 1.52 % and 2.56 %) and when it is estimated (3.67 %
-against RSIM's 4.95 %), at a median of about 0.1 s per sequence, and it
-accepts incomplete trajectories (after a low-rank completion) like RSIM.
+`motion4d.segment.METHODS`). By default its affinity is combined with a two-view
+geometric kernel (the affine ordered residual kernel of `motion4d.segment.geometric`,
+kernel addition as in Xu, Cheong and Li [2]_): on the Hopkins 155 development subset
+(24 sequences) that lowers the leave-one-sequence-out misclassification with the number
+of motions given from 0.89 % (SSC alone) to 0.64 % (1.48 % -> 1.23 % on three motions;
+benchmarks/hopkins155_loo.py). It accepts incomplete trajectories (after a low-rank
+completion) like RSIM.
 
 References
 ----------
 .. [1] E. Elhamifar and R. Vidal, "Sparse Subspace Clustering: Algorithm,
    Theory, and Applications", TPAMI 35(11), 2013.
+.. [2] X. Xu, L.-F. Cheong and Z. Li, "Motion Segmentation by Exploiting Complementary
+   Geometric Models", CVPR 2018.
 """
 
 from __future__ import annotations
@@ -41,6 +44,12 @@ from motion4d.types import Tracks
 
 __all__ = ["segment_ssc", "ssc_affinity", "ssc_coefficients"]
 
+#: Default geometric kernel of `segment_ssc` (model, weight, neighbours), chosen by
+#: leave-one-sequence-out on the Hopkins 155 development subset.
+GEOMETRIC_MODEL: str | None = "affine"
+GEOMETRIC_WEIGHT = 4.0
+GEOMETRIC_NEIGHBOURS = 10
+
 
 def _woodbury_factor(g: np.ndarray) -> np.ndarray:
     """H with (I + G G^T)^-1 X = X - H (G^T X), from a Cholesky of the small system.
@@ -51,6 +60,30 @@ def _woodbury_factor(g: np.ndarray) -> np.ndarray:
     small = np.eye(g.shape[1]) + g.T @ g
     factor = linalg.cho_factor(small, lower=True)
     return linalg.cho_solve(factor, g.T).T
+
+
+#: Below this many coefficient entries ((N + D) x N), the ADMM's element-wise step runs
+#: in numpy: loading numba and its cached kernel costs about 1 s in a fresh process,
+#: more than the slower numpy step adds to a problem of this size (benchmarks/startup.py).
+NUMBA_MIN_ENTRIES = 400 * 400
+
+
+def _admm_step_numpy(p0, w, r, q, u3, u, thresh, n_self, n_affine):
+    """The fused step of `motion4d.segment._ssc_kernel.admm_step` in numpy (same contract)."""
+    np.subtract(p0, r, out=r)  # r <- Z, built in place
+    r += w
+    r -= q[:, None] * u3[None, :]
+    diag = np.arange(n_self)
+    r[diag, diag] = 0.0
+    t = r + u
+    c = t - np.clip(t, -thresh, thresh)  # soft threshold
+    c[diag, diag] = 0.0
+    d = r - c
+    u += d
+    np.subtract(c, u, out=w)
+    err = float(np.abs(d).max()) if d.size else 0.0
+    colsum = r[:n_affine].sum(axis=0) if n_affine else np.zeros(r.shape[1])
+    return err, colsum
 
 
 def ssc_coefficients(
@@ -80,7 +113,9 @@ def ssc_coefficients(
     Woodbury identity through a Cholesky factor of a (2F + 1) x (2F + 1) matrix, and the
     part of Z that does not change between iterations is computed once, so
     an iteration costs two (2F + 1) x N x N matrix products (O(F N^2), not O(N^3)) plus
-    one fused element-wise pass; BLAS runs single-threaded (the problems are small).
+    one fused element-wise pass (a numba kernel; numpy below `NUMBA_MIN_ENTRIES`
+    coefficients, where loading numba would cost more than it saves); BLAS runs
+    single-threaded (the problems are small).
 
     Parameters
     ----------
@@ -116,8 +151,6 @@ def ssc_coefficients(
     """
     from threadpoolctl import threadpool_limits
 
-    from motion4d.segment._ssc_kernel import admm_step
-
     y = np.ascontiguousarray(y, dtype=np.float64)
     if y.ndim != 2 or y.shape[1] < 2 or not np.isfinite(y).all():
         raise ValueError(f"y must be a finite (D, N) array with N >= 2; got shape {y.shape}")
@@ -126,6 +159,10 @@ def ssc_coefficients(
     if num_iter < 1 or not tol > 0:
         raise ValueError(f"num_iter and tol must be positive; got {num_iter}, {tol}")
     d, n = y.shape
+    if (n + (d if outliers else 0)) * n >= NUMBA_MIN_ENTRIES:
+        from motion4d.segment._ssc_kernel import admm_step
+    else:
+        admm_step = _admm_step_numpy
     with threadpool_limits(limits=1):
         gram = y.T @ y
         off = np.abs(gram)
@@ -254,9 +291,23 @@ def segment_ssc(
     keep: float = 0.7,
     num_iter: int = 200,
     max_motions: int = 4,
+    geometric_model: str | None = GEOMETRIC_MODEL,
+    geometric_weight: float = GEOMETRIC_WEIGHT,
+    geometric_neighbours: int = GEOMETRIC_NEIGHBOURS,
+    geometric_max_fit: float = 0.5,
     rng: int | np.random.Generator | None = None,
 ) -> SegmentationResult:
-    """Segment trajectories by Sparse Subspace Clustering [1]_.
+    """Segment trajectories by Sparse Subspace Clustering [1]_, with a geometric kernel.
+
+    The SSC affinity (scaled to a maximum of 1) is added to `geometric_weight` times the
+    k-nearest-neighbour graph (`geometric_neighbours`) of a two-view ordered residual
+    kernel (`motion4d.segment.geometric_affinity`, also scaled to 1): the kernel addition
+    of Xu, Cheong and Li [2]_, which groups trajectories by the two-view motion that
+    explains them as well as by the subspace they span. The default weight, model and
+    neighbourhood were chosen by leave-one-sequence-out on the Hopkins 155 development
+    subset (benchmarks/hopkins155_loo.py); ``geometric_model=None`` is plain SSC.
+    The kernel is skipped where its model does not explain the motion
+    (`geometric_max_fit`).
 
     Parameters
     ----------
@@ -265,8 +316,9 @@ def segment_ssc(
         least-squares completion (`complete_low_rank`; 4 max_motions when k is
         estimated), as RSIM does.
     num_motions : int or None
-        Number of motions; estimated from the SSC affinity by its relative
-        eigengap (`motion4d.segment.eigengap_num_clusters`) when None.
+        Number of motions; estimated from the SSC affinity (before the geometric
+        kernel is added) by its relative eigengap
+        (`motion4d.segment.eigengap_num_clusters`) when None.
     alpha : float, default 800.0
         Noise-term weight and ADMM penalty (see `ssc_coefficients`).
     affine : bool, default True
@@ -280,8 +332,21 @@ def segment_ssc(
         Maximum number of ADMM iterations.
     max_motions : int, default 4
         Largest number of motions considered when estimating it.
+    geometric_model : {"affine", "homography"} or None
+        Two-view model of the geometric kernel (a key of
+        `motion4d.segment.geometric.GEOMETRIC_MODELS`); None for plain SSC.
+    geometric_weight : float
+        Weight of the geometric kernel relative to the SSC affinity (>= 0).
+    geometric_neighbours : int
+        Neighbours per trajectory kept in the geometric kernel's graph.
+    geometric_max_fit : float, default 0.5
+        The kernel is added only where its two-view model explains the motion:
+        `GeometricKernel.fit` (transfer error at the kernel's cut relative to the
+        typical displacement) at most this. Hopkins sequences give 0.01-0.38; 3-D bodies
+        seen by an independent random affine camera in every frame (no two-view model
+        holds) 0.3-0.8. It goes to ``info["geometric_fit"]``.
     rng : int, Generator or None
-        Seeds spectral clustering's k-means.
+        Seeds the kernel's hypothesis sampling and spectral clustering's k-means.
 
     Returns
     -------
@@ -302,10 +367,22 @@ def segment_ssc(
     estimated = k is None
     if not np.isfinite(w).all():
         w = _complete(w, k, max_motions)
+    if not geometric_weight >= 0:
+        raise ValueError(f"geometric_weight must be >= 0; got {geometric_weight}")
     a = ssc_affinity(w, alpha=alpha, affine=affine, outliers=outliers, keep=keep, num_iter=num_iter)
-    if k is None:
+    if k is None:  # from the SSC affinity: the combined one estimates k worse (LOO)
         k = eigengap_num_clusters(a, max_clusters=max_motions)
+    info: dict = {"estimated_k": estimated}
+    if geometric_model is not None and geometric_weight > 0 and k > 1:
+        from motion4d.segment.geometric import geometric_kernel, knn_sparsify
+
+        g, fit = geometric_kernel(w, model=geometric_model, rng=gen)
+        info["geometric_fit"] = fit
+        if fit <= geometric_max_fit:
+            a = a / max(float(a.max()), 1e-300) + geometric_weight * knn_sparsify(
+                g, geometric_neighbours
+            ) / max(float(g.max()), 1e-300)
     if k == 1:
         return SegmentationResult(np.zeros(n, dtype=np.int64), 1, "ssc", affinity=a)
     labels, _ = _spectral(a, k, gen)
-    return SegmentationResult(labels, k, "ssc", affinity=a, info={"estimated_k": estimated})
+    return SegmentationResult(labels, k, "ssc", affinity=a, info=info)
