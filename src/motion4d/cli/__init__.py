@@ -8,8 +8,10 @@ from motion4d.cli import demo as _demo  # noqa: F401  (registers commands)
 from motion4d.cli import flow as _flow  # noqa: F401
 from motion4d.cli import fourd as _fourd  # noqa: F401
 from motion4d.cli import geometry as _geometry  # noqa: F401
+from motion4d.cli import remove as _remove  # noqa: F401
 from motion4d.cli import segment as _segment  # noqa: F401
 from motion4d.cli import segment_tracks as _segment_tracks  # noqa: F401
+from motion4d.cli import stabilize as _stabilize  # noqa: F401
 from motion4d.cli import track as _track  # noqa: F401
 from motion4d.cli.app import app, run
 

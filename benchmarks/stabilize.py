@@ -1,0 +1,239 @@
+"""Video stabilization: motion4d (L1-optimal and Gaussian paths) against the usual tools.
+
+Peers, in the same run on the same clips: ffmpeg's ``deshake`` filter through PyAV's
+``av.filter.Graph``, OpenCV's trajectory-smoothing recipe (goodFeaturesToTrack + LK +
+estimateAffinePartial2D + moving average of the trajectory, radius 50, 4 % zoom to hide
+borders), vidgear's ``Stabilizer`` (defaults) and ``vidstab`` (run in a side
+environment with ``opencv-contrib-python-headless<5``, given by ``--vidstab-python``;
+reported as not run when it is missing). Every output is scored by
+`motion4d.apps.evaluate_stabilization` (definitions in its module docstring).
+
+Also measured: motion4d's smoothing + warping speed given the motion (frames in memory,
+640 x 480 synthetic video, known inter-frame motions), and the frames it holds.
+
+Usage: ``python benchmarks/stabilize.py --data ../shared/data [--frames N]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from motion4d.apps import Stabilizer, evaluate_stabilization, stabilize_video
+from motion4d.io import VideoReader, VideoWriter
+from motion4d.synth import make_shaky_video
+
+
+def run_deshake(src: Path, dst: Path) -> int:
+    import av
+
+    count = 0
+    with av.open(str(src)) as container, VideoWriter(dst, fps=VideoReader(src).fps) as writer:
+        stream = container.streams.video[0]
+        graph = av.filter.Graph()
+        buf = graph.add_buffer(template=stream)
+        deshake = graph.add("deshake")
+        sink = graph.add("buffersink")
+        buf.link_to(deshake)
+        deshake.link_to(sink)
+        graph.configure()
+
+        def drain():
+            nonlocal count
+            while True:
+                try:
+                    out = sink.pull()
+                except (av.error.BlockingIOError, av.error.EOFError):
+                    return
+                writer.write(out.to_ndarray(format="rgb24"))
+                count += 1
+
+        for frame in container.decode(stream):
+            buf.push(frame)
+            drain()
+        buf.push(None)
+        drain()
+    return count
+
+
+def run_opencv_recipe(src: Path, dst: Path, radius: int = 50) -> int:
+    import cv2
+
+    frames = list(VideoReader(src))
+    transforms = np.zeros((len(frames) - 1, 3))
+    prev = cv2.cvtColor(frames[0], cv2.COLOR_RGB2GRAY)
+    for i in range(len(frames) - 1):
+        cur = cv2.cvtColor(frames[i + 1], cv2.COLOR_RGB2GRAY)
+        pts = cv2.goodFeaturesToTrack(prev, maxCorners=200, qualityLevel=0.01, minDistance=30)
+        nxt, status, _ = cv2.calcOpticalFlowPyrLK(prev, cur, pts, None)
+        ok = status.ravel() == 1
+        m, _ = cv2.estimateAffinePartial2D(pts[ok], nxt[ok])
+        if m is None:
+            m = np.eye(2, 3)
+        transforms[i] = (m[0, 2], m[1, 2], np.arctan2(m[1, 0], m[0, 0]))
+        prev = cur
+    trajectory = np.cumsum(transforms, axis=0)
+    kernel = np.ones(2 * radius + 1) / (2 * radius + 1)
+    padded = np.pad(trajectory, ((radius, radius), (0, 0)), mode="edge")
+    smooth = np.stack(
+        [np.convolve(padded[:, k], kernel, mode="same")[radius:-radius] for k in range(3)], 1
+    )
+    corrected = transforms + (smooth - trajectory)
+    h, w = frames[0].shape[:2]
+    with VideoWriter(dst, fps=VideoReader(src).fps) as writer:
+        writer.write(frames[0])
+        for i in range(len(frames) - 1):
+            dx, dy, da = corrected[i]
+            m = np.array([[np.cos(da), -np.sin(da), dx], [np.sin(da), np.cos(da), dy]])
+            out = cv2.warpAffine(frames[i], m, (w, h))
+            zoom = cv2.getRotationMatrix2D((w / 2, h / 2), 0, 1.04)
+            writer.write(cv2.warpAffine(out, zoom, (w, h)))
+    return len(frames)
+
+
+def run_vidgear(src: Path, dst: Path) -> int:
+    import cv2
+    from vidgear.gears.stabilizer import Stabilizer as VgStabilizer
+
+    stab = VgStabilizer()
+    count = 0
+    with VideoWriter(dst, fps=VideoReader(src).fps) as writer:
+        for frame in VideoReader(src):
+            out = stab.stabilize(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+            if out is None:
+                continue
+            writer.write(cv2.cvtColor(out, cv2.COLOR_BGR2RGB))
+            count += 1
+    stab.clean()
+    return count
+
+
+VIDSTAB_SCRIPT = """
+import sys
+from vidstab import VidStab
+VidStab().stabilize(input_path=sys.argv[1], output_path=sys.argv[2], border_type="black")
+"""
+
+
+def run_vidstab(src: Path, dst: Path, python: str | None) -> int:
+    if not python or not Path(python).exists():
+        raise RuntimeError("no side environment with vidstab (--vidstab-python)")
+    out = dst.with_suffix(".avi")
+    subprocess.run(
+        [python, "-c", VIDSTAB_SCRIPT, str(src), str(out)],
+        check=True,
+        capture_output=True,
+        timeout=1800,
+    )
+    return sum(1 for _ in VideoReader(out))
+
+
+def clip(src: Path, dst: Path, frames: int | None) -> Path:
+    if frames is None:
+        return src
+    reader = VideoReader(src)
+    with VideoWriter(dst, fps=reader.fps, crf=12) as writer:
+        for i, frame in enumerate(reader):
+            if i >= frames:
+                break
+            writer.write(frame)
+    return dst
+
+
+def speed_given_motion(num_frames: int = 90) -> tuple[float, float, int]:
+    video = make_shaky_video(height=480, width=640, num_frames=num_frames, rng=1)
+    frames = list(video)
+    motions = video.motions
+    rates = []
+    held = 0
+    for smoothing in ("l1", "gaussian"):
+        stab = Stabilizer(smoothing=smoothing)
+        t0 = time.perf_counter()
+        n = 0
+        for f, m in zip(frames, motions, strict=True):
+            n += len(stab.push(f, m))
+        n += len(stab.flush())
+        rates.append(n / (time.perf_counter() - t0))
+        held = max(held, stab.max_buffered)
+    return rates[0], rates[1], held
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=Path("../shared/data"))
+    ap.add_argument("--frames", type=int, default=None, help="first N frames of each clip")
+    ap.add_argument("--vidstab-python", default="/tmp/vidstab_venv/bin/python")
+    ap.add_argument("--stride", type=int, default=3)
+    args = ap.parse_args()
+
+    tmp = Path(tempfile.mkdtemp(prefix="m4d_stab_"))
+    synth = tmp / "synthetic.mp4"
+    video = make_shaky_video(height=240, width=320, num_frames=120, rng=3)
+    with VideoWriter(synth, fps=30, crf=12) as writer:
+        for f in video:
+            writer.write(f)
+    clips = {"synthetic (320x240, 120 f)": synth}
+    for name in ("shaky_walk.mp4", "realshort.mp4"):
+        path = args.data / "videos" / name
+        if path.is_file():
+            clips[name] = clip(path, tmp / f"clip_{name}", args.frames)
+
+    peers = {
+        "input (no stabilization)": None,
+        "motion4d l1 (crop 0.9)": lambda s, d: stabilize_video(s, d, smoothing="l1"),
+        "motion4d gaussian (crop 0.9)": lambda s, d: stabilize_video(s, d, smoothing="gaussian"),
+        "ffmpeg deshake (PyAV)": run_deshake,
+        "OpenCV recipe (r=50)": run_opencv_recipe,
+        "vidgear Stabilizer": run_vidgear,
+        "vidstab (opencv<5 venv)": lambda s, d: run_vidstab(s, d, args.vidstab_python),
+    }
+    print(
+        "| clip | method | stability (min) | translation | rotation | cropping scale "
+        "| cropping area | distortion | ITF PSNR dB | fps |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for clip_name, src in clips.items():
+        n_in = sum(1 for _ in VideoReader(src))
+        for peer, fn in peers.items():
+            dst = tmp / f"{abs(hash((clip_name, peer)))}.mp4"
+            try:
+                t0 = time.perf_counter()
+                if fn is None:
+                    dst, n_out = src, n_in
+                else:
+                    n_out = fn(src, dst)
+                    if not dst.exists() and dst.with_suffix(".avi").exists():
+                        dst = dst.with_suffix(".avi")
+                fps = n_out / (time.perf_counter() - t0) if fn is not None else float("nan")
+                m = evaluate_stabilization(
+                    src, dst, stride=args.stride, num_frames=min(n_in, n_out)
+                )
+            except Exception as err:  # a peer that cannot run is reported, not fatal
+                print(
+                    f"| {clip_name} | {peer} | not run: {type(err).__name__}: "
+                    f"{str(err).splitlines()[0][:80]} | | | | | | | |"
+                )
+                continue
+            print(
+                f"| {clip_name} | {peer} | {m.stability:.3f} | {m.stability_translation:.3f} "
+                f"| {m.stability_rotation:.3f} | {m.cropping_scale:.3f} | {m.cropping_area:.3f} "
+                f"| {m.distortion:.3f} | {m.itf_psnr:.2f} | {fps:.1f} |",
+                flush=True,
+            )
+    l1_fps, g_fps, held = speed_given_motion()
+    print()
+    print(
+        f"smoothing + warping given the motion, 640x480, 90 frames in memory: "
+        f"l1 {l1_fps:.1f} fps, gaussian {g_fps:.1f} fps; at most {held} frames held"
+    )
+    sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,393 @@
+"""Object removal from video with motion layers: background mosaic, then inpainting.
+
+Following the layered representation of Wang and Adelson [1]_, the background is one
+motion layer whose pixels are related between frames by its parametric motion. The
+background motion between consecutive frames is a homography fitted by LO-RANSAC
+(`motion4d.geometry.lo_ransac`) to KLT tracks (`motion4d.track.KLTTracker`) outside the
+object masks. The hole of frame t (the dilated object mask) is filled from the other
+frames of a window of ``2 radius + 1`` frames, each aligned to frame t by the composed
+background homographies, nearest frame first, wherever that frame shows background
+there; the previous output frame (already completed, aligned the same way) serves as a
+running background mosaic that carries pixels seen further in the past. Pixels never
+seen are filled by spatial inpainting (Telea [2]_ or Navier-Stokes [3]_, OpenCV's
+``inpaint``).
+
+Only the window's frames are held, so memory is constant in the video length.
+
+References
+----------
+.. [1] J. Y. A. Wang, E. H. Adelson, "Representing moving images with layers", IEEE
+   Transactions on Image Processing 3(5), 1994.
+.. [2] A. Telea, "An image inpainting technique based on the fast marching method",
+   Journal of Graphics Tools 9(1), 2004.
+.. [3] M. Bertalmio, A. L. Bertozzi, G. Sapiro, "Navier-Stokes, fluid dynamics, and image
+   and video inpainting", CVPR 2001.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+from scipy import ndimage
+
+from motion4d._validate import check_choice, check_int, check_positive
+
+__all__ = [
+    "INPAINT_METHODS",
+    "ObjectRemover",
+    "RemovedFrame",
+    "inpaint_frame",
+    "read_masks",
+    "remove_object",
+    "remove_object_frames",
+]
+
+INPAINT_METHODS = ("telea", "ns")
+
+
+class RemovedFrame(NamedTuple):
+    """One output frame of the object remover.
+
+    Attributes
+    ----------
+    index : int
+    image : ndarray of shape (H, W, 3), uint8
+    from_video : ndarray of shape (H, W), bool
+        Hole pixels filled from other frames.
+    inpainted : ndarray of shape (H, W), bool
+        Hole pixels filled by spatial inpainting (never seen).
+    """
+
+    index: int
+    image: np.ndarray
+    from_video: np.ndarray
+    inpainted: np.ndarray
+
+
+def inpaint_frame(frame: np.ndarray, mask: np.ndarray, *, method: str = "telea") -> np.ndarray:
+    """Spatial inpainting of `mask` in `frame` (OpenCV Telea or Navier-Stokes, radius 3).
+
+    Parameters
+    ----------
+    frame : ndarray of shape (H, W, 3), uint8
+    mask : ndarray of shape (H, W), bool
+    method : {"telea", "ns"}
+    """
+    import cv2
+
+    check_choice(method, INPAINT_METHODS, "inpainting method")
+    if not mask.any():
+        return frame.copy()
+    flag = cv2.INPAINT_TELEA if method == "telea" else cv2.INPAINT_NS
+    return cv2.inpaint(frame, mask.astype(np.uint8) * 255, 3, flag)
+
+
+def read_masks(source: str | os.PathLike[str]) -> Iterator[np.ndarray]:
+    """Yield binary masks (white = object) from a folder or glob of images, in name order.
+
+    Raises
+    ------
+    ValueError
+        If the folder holds no images.
+    """
+    from motion4d.io import VideoReader
+
+    for frame in VideoReader(source):
+        yield frame.max(axis=-1) > 127
+
+
+class ObjectRemover:
+    """Streaming object remover: `push` (frame, mask) pairs, then `flush`.
+
+    Parameters
+    ----------
+    radius : int, default 12
+        Frames on each side of frame t searched for background (look-ahead).
+    dilate : int, default 3
+        Pixels by which the masks are grown (object edges, motion blur).
+    threshold : float, default 2.0
+        LO-RANSAC inlier threshold of the background homography, pixels.
+    inpaint : {"telea", "ns"}, default "telea"
+        Spatial fallback for pixels never seen.
+    max_features : int, default 500
+        KLT features tracked at once.
+    seed : int, default 0
+    """
+
+    def __init__(
+        self,
+        *,
+        radius: int = 12,
+        dilate: int = 3,
+        threshold: float = 2.0,
+        inpaint: str = "telea",
+        max_features: int = 500,
+        seed: int = 0,
+    ) -> None:
+        from motion4d.track import KLTTracker
+
+        self.radius = check_int(radius, "radius", minimum=1)
+        self.dilate = check_int(dilate, "dilate", minimum=0)
+        self.threshold = check_positive(threshold, "threshold")
+        self.inpaint = check_choice(inpaint, INPAINT_METHODS, "inpainting method")
+        self._tracker = KLTTracker(
+            max_features=max_features,
+            detect_interval=1,
+            affine_check=False,
+            num_levels=4,
+            num_threads=1,
+        )
+        self._rng = np.random.default_rng(seed)
+        self._shape: tuple[int, int] | None = None
+        self._count = 0
+        self._prev_pts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # buffer entries: [index, frame, hole, G] with G: frame coords -> anchor coords
+        self._buffer: deque[list] = deque()
+        self._next_out = 0
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.max_buffered = 0
+        self.num_failed = 0
+
+    def _background_motion(self, ids, pts, hole) -> np.ndarray:
+        from motion4d.geometry import HomographyModel, lo_ransac
+
+        prev = self._prev_pts
+        h, w = hole.shape
+        xi = np.clip(np.round(pts).astype(int), [0, 0], [w - 1, h - 1])
+        keep = ~hole[xi[:, 1], xi[:, 0]]
+        self._prev_pts = (ids[keep], pts[keep], hole)
+        if prev is None:
+            return np.eye(3)
+        _, a, b = np.intersect1d(prev[0], ids[keep], assume_unique=True, return_indices=True)
+        if len(a) >= 8:
+            res = lo_ransac(
+                pts[keep][b],
+                prev[1][a],
+                HomographyModel,
+                threshold=self.threshold,
+                rng=self._rng,
+            )
+            if res:
+                m = np.array(res.model.matrix, dtype=np.float64)
+                return m / m[2, 2]
+        self.num_failed += 1
+        return np.eye(3)
+
+    def push(self, frame: np.ndarray, mask: np.ndarray) -> list[RemovedFrame]:
+        """Add the next frame and its object mask; returns the frames that are ready.
+
+        Raises
+        ------
+        ValueError
+            If the frame is not (H, W, 3) uint8, or the mask is not (H, W).
+        """
+        img = np.asarray(frame)
+        if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+            raise ValueError(f"frame must be (H, W, 3) uint8; got {img.shape} {img.dtype}")
+        m = np.asarray(mask)
+        if m.shape != img.shape[:2]:
+            raise ValueError(
+                f"mask {self._count} must have the frame size {img.shape[:2]}; got {m.shape}"
+            )
+        if self._shape is None:
+            self._shape = img.shape[:2]
+        elif img.shape[:2] != self._shape:
+            raise ValueError(f"frame size changed from {self._shape} to {img.shape[:2]}")
+        hole = m.astype(bool)
+        if self.dilate:
+            hole = ndimage.binary_dilation(hole, iterations=self.dilate)
+        ids, pts = self._tracker.update(img)
+        f = self._background_motion(ids, pts, hole)
+        g = self._buffer[-1][3] @ f if self._buffer else np.eye(3)
+        self._buffer.append([self._count, img, hole, g / g[2, 2]])
+        self._count += 1
+        self.max_buffered = max(self.max_buffered, len(self._buffer))
+        out = []
+        while self._next_out + self.radius < self._count:
+            out.append(self._emit())
+        return out
+
+    def flush(self) -> list[RemovedFrame]:
+        """Emit every frame still held."""
+        out = []
+        while self._next_out < self._count:
+            out.append(self._emit())
+        return out
+
+    def _emit(self) -> RemovedFrame:
+        import cv2
+
+        t = self._next_out
+        pos = next(i for i, e in enumerate(self._buffer) if e[0] == t)
+        _, img, hole, g_t = self._buffer[pos]
+        out = img.copy()
+        todo = hole.copy()
+        from_video = np.zeros_like(hole)
+        flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+        nearest = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
+        order = sorted(
+            (e for e in self._buffer if e[0] != t), key=lambda e: (abs(e[0] - t), e[0] < t)
+        )
+        sources = [(e[1], ~e[2], np.linalg.solve(e[3], g_t)) for e in order]
+        if self._last is not None:
+            last_img, last_valid, last_g = self._last
+            sources.append((last_img, last_valid, np.linalg.solve(last_g, g_t)))
+        ys, xs = np.nonzero(todo)
+        if len(ys):
+            y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+            shift = np.array([[1.0, 0, x0], [0, 1.0, y0], [0, 0, 1.0]])
+            size = (int(x1 - x0), int(y1 - y0))
+            for src, valid, h_ts in sources:
+                if not todo[y0:y1, x0:x1].any():
+                    break
+                m = h_ts @ shift
+                warped = cv2.warpPerspective(src, m, size, flags=flags)
+                ok = cv2.warpPerspective(valid.astype(np.uint8), m, size, flags=nearest) > 0
+                # keep clear of the source's own hole edges (bilinear taps)
+                ok = ndimage.binary_erosion(ok, iterations=1, border_value=0)
+                take = ok & todo[y0:y1, x0:x1]
+                out[y0:y1, x0:x1][take] = warped[take]
+                todo[y0:y1, x0:x1] &= ~take
+                from_video[y0:y1, x0:x1] |= take
+        if todo.any():
+            out = inpaint_frame(out, todo, method=self.inpaint)
+        self._last = (out, ~todo, g_t)
+        self._next_out += 1
+        # drop frames that no later output needs, re-anchor the homographies
+        while self._buffer and self._buffer[0][0] < self._next_out - self.radius:
+            self._buffer.popleft()
+        if self._buffer:
+            anchor = np.linalg.inv(self._buffer[0][3])
+            for e in self._buffer:
+                e[3] = anchor @ e[3]
+            lg = anchor @ self._last[2]
+            self._last = (self._last[0], self._last[1], lg)
+        return RemovedFrame(t, out, from_video, todo)
+
+
+def remove_object_frames(
+    frames: Iterable[np.ndarray], masks: Iterable[np.ndarray], **options: object
+) -> Iterator[RemovedFrame]:
+    """Remove the masked object from a stream of frames (see `ObjectRemover`).
+
+    Parameters
+    ----------
+    frames : iterable of ndarray of shape (H, W, 3), uint8
+    masks : iterable of ndarray of shape (H, W), bool
+        One per frame; True on the object.
+    **options
+        `ObjectRemover` options.
+
+    Raises
+    ------
+    ValueError
+        Fewer than two frames, or not exactly one mask per frame.
+    """
+    remover = ObjectRemover(**options)
+    mask_iter = iter(masks)
+    count = 0
+    for frame in frames:
+        mask = next(mask_iter, None)
+        if mask is None:
+            raise ValueError(f"masks: only {count} masks for a video with more frames")
+        count += 1
+        yield from remover.push(frame, mask)
+    if next(mask_iter, None) is not None:
+        raise ValueError(f"masks: more masks than the {count} frames of the video")
+    if count < 2:
+        raise ValueError(f"video must have at least 2 frames for object removal; got {count}")
+    yield from remover.flush()
+
+
+def _layer_masks(
+    source: str | os.PathLike[str], layer: int, chunk: int, seed: int
+) -> Iterator[np.ndarray]:
+    """Masks of `layer` from `motion4d.segment.video.segment_video`, chunk by chunk."""
+    from motion4d.io import VideoReader
+    from motion4d.segment.video import segment_video
+
+    if layer < 1:
+        raise ValueError(f"layer must be >= 1 (layer 0 is the background); got {layer}")
+    buf: list[np.ndarray] = []
+
+    def run(frames):
+        seg = segment_video(frames, rng=seed)
+        found = int(seg.labels.max()) if seg else 0
+        if layer > found:
+            raise ValueError(
+                f"layer {layer} does not exist: the segmentation found layers 0..{found}"
+            )
+        yield from (lab == layer for lab in seg.labels)
+
+    for frame in VideoReader(source):
+        buf.append(frame)
+        if len(buf) == chunk:
+            yield from run(buf)
+            buf = []
+    if len(buf) >= 2:
+        yield from run(buf)
+    elif buf:
+        yield np.zeros(buf[0].shape[:2], dtype=bool)
+
+
+def remove_object(
+    source: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    *,
+    masks: str | os.PathLike[str] | None = None,
+    layer: int | None = None,
+    chunk: int = 30,
+    progress: Callable[[Iterable[np.ndarray]], Iterable[np.ndarray]] | None = None,
+    **options: object,
+) -> int:
+    """Remove an object from the video `source`, writing the mp4 `output` atomically.
+
+    Parameters
+    ----------
+    source : path-like
+        Video file, image folder or glob.
+    output : path-like
+        Output ``.mp4``.
+    masks : path-like, optional
+        Folder or glob of mask images, one per frame (white = object).
+    layer : int, optional
+        Instead of `masks`: remove motion layer `layer` (>= 1) of
+        `motion4d.segment.video.segment_video`, run on chunks of `chunk` frames (its
+        labels are per chunk; layer 1 is the largest object of each chunk).
+    chunk : int, default 30
+    progress : callable, optional
+        Wraps the frame iterator.
+    **options
+        `ObjectRemover` options.
+
+    Returns
+    -------
+    int
+        Frames written.
+    """
+    from motion4d.io import VideoReader, VideoWriter
+
+    if (masks is None) == (layer is None):
+        raise ValueError("give exactly one of masks or layer")
+    reader = VideoReader(source)
+    if masks is not None:
+        if not Path(masks).exists() and not any(c in str(masks) for c in "*?["):
+            raise FileNotFoundError(f"no such mask folder or pattern: {str(masks)!r}")
+        mask_iter = read_masks(masks)
+    else:
+        check_int(layer, "layer")
+        mask_iter = _layer_masks(
+            source, int(layer), check_int(chunk, "chunk", minimum=2), int(options.get("seed", 0))
+        )
+    frames: Iterable[np.ndarray] = reader if progress is None else progress(reader)
+    count = 0
+    with VideoWriter(output, fps=reader.fps) as writer:
+        for item in remove_object_frames(frames, mask_iter, **options):
+            writer.write(item.image)
+            count += 1
+    return count
