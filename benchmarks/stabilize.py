@@ -114,8 +114,11 @@ def run_vidgear(src: Path, dst: Path) -> int:
     return count
 
 
+# vidstab ends with cv2.destroyAllWindows(), which headless OpenCV builds do not have
 VIDSTAB_SCRIPT = """
 import sys
+import cv2
+cv2.destroyAllWindows = lambda: None
 from vidstab import VidStab
 VidStab().stabilize(input_path=sys.argv[1], output_path=sys.argv[2], border_type="black")
 """

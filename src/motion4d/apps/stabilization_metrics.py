@@ -2,25 +2,30 @@
 
 Definitions (the literature's implementations disagree, so they are exact here):
 
-- **Cropping ratio, scale** (Liu et al. [1]_): for every frame t a homography H_t from
-  the original frame to the stabilized frame is fitted (SIFT matches, LO-RANSAC); its
-  scale is ``s_t = sqrt(|det A_t|)`` of the upper-left 2 x 2 block A_t, and the ratio is
+- **Cropping ratio, scale** (Liu et al. [1]_): for every frame t a transform H_t from
+  the original frame to the stabilized frame is fitted (SIFT matches, LO-RANSAC; an
+  affine model, since only the upper-left block is read and a homography's extra
+  degrees of freedom make it unstable on few matches); its scale is ``s_t = sqrt(|det A_t|)`` of the upper-left 2 x 2 block A_t, and the ratio is
   the mean over frames of ``min(1, 1 / s_t)``. It ignores black borders.
 - **Cropping ratio, area**: the fraction of the original frame's area that survives in
   the largest axis-aligned rectangle of valid (non-border) pixels of the stabilized
-  frame, ``mean_t (area(R_t) / (W H)) * min(1, 1 / s_t)^2``. Border pixels are the
-  near-black pixels (every channel <= `black_level`) connected to the frame edge, so
-  both zooming and black borders lower it.
+  frame, ``mean_t min(1, area(R_t) / area(R'_t)) * min(1, 1 / s_t)^2``, where R_t and
+  R'_t are the largest valid rectangles of the stabilized and of the original frame
+  (so dark scenery touching the original's edge is not counted against a method).
+  Border pixels are the near-black pixels (every channel <= `black_level`) connected to
+  the frame edge, so both zooming and black borders lower it.
 - **Distortion** [1]_: ``min_t sigma_min(A_t) / sigma_max(A_t)`` (singular values of
   A_t; 1 means no anisotropic scaling or shear), the worst frame.
 - **Stability** [1]_: the inter-frame homographies G_t of the stabilized video (KLT
-  tracks, LO-RANSAC) give translation signals ``G_t[0, 2]``, ``G_t[1, 2]`` and a
-  rotation signal ``atan2(G_t[1, 0], G_t[0, 0])`` (the angle of the linear part, not of
-  its transpose). For each signal the energy of the 2nd to 6th Fourier components is
-  divided by the energy of all components but the first (DC), up to the Nyquist
-  frequency. ``stability_translation`` averages the x and y ratios,
-  ``stability_rotation`` is the rotation ratio, and ``stability`` is the smaller of the
-  two (some papers average them instead; both parts are reported).
+  tracks, LO-RANSAC) are chained into the camera path ``P_t = G_t P_{t-1}``; its
+  translation signal is ``|(P_t[0, 2], P_t[1, 2])|`` and its rotation signal
+  ``atan2(P_t[1, 0], P_t[0, 0])`` (the angle of the linear part; DIFRINT's released code
+  read the wrong entry). For each signal the energy of the 2nd to 6th Fourier
+  components is divided by the energy of all components but the first (DC), up to the
+  Nyquist frequency (the form of the evaluation code most papers share).
+  ``stability_translation`` and ``stability_rotation`` are the two ratios and
+  ``stability`` is the smaller one (some papers average them instead; both parts are
+  reported).
 - **ITF** (inter-frame transformation fidelity): mean PSNR (8-bit peak) between
   consecutive stabilized frames, gray, over the whole frame.
 
@@ -194,7 +199,8 @@ def evaluate_stabilization(
         num_frames = check_int(num_frames, "num_frames", minimum=3)
     orig_iter = iter(VideoReader(original))
     est = CameraMotionEstimator("homography", threshold=2.0, max_features=400, seed=seed)
-    tx, ty, rot, psnrs, crops, areas, dists = [], [], [], [], [], [], []
+    trans, rot, psnrs, crops, areas, dists = [], [], [], [], [], []
+    path = np.eye(3)
     prev_gray = None
     count = 0
     for t, frame in enumerate(VideoReader(stabilized)):
@@ -207,17 +213,22 @@ def evaluate_stabilization(
         g = est.update(frame)
         gray = _gray(frame)
         if t:
-            tx.append(g[0, 2])
-            ty.append(g[1, 2])
-            rot.append(np.arctan2(g[1, 0], g[0, 0]))
+            # g maps frame t to t-1; chain the frame-(t-1)-to-t motions
+            path = np.linalg.inv(g) @ path
+            path /= path[2, 2]
+            trans.append(np.hypot(path[0, 2], path[1, 2]))
+            rot.append(np.arctan2(path[1, 0], path[0, 0]))
             mse = float(np.mean((gray - prev_gray) ** 2))
             psnrs.append(10 * np.log10(255.0**2 / max(mse, 1e-10)))
         prev_gray = gray
         if t % stride == 0:
-            res = match_features(orig, frame, max_features=1000, threshold=3.0, rng=seed)
+            res = match_features(
+                orig, frame, max_features=1000, model="affine", threshold=3.0, rng=seed
+            )
             h, w = frame.shape[:2]
-            valid = ~border_mask(frame, black_level=black_level)
-            area = largest_valid_rectangle(valid) / float(h * w)
+            area = largest_valid_rectangle(~border_mask(frame, black_level=black_level))
+            ref = largest_valid_rectangle(~border_mask(orig, black_level=black_level))
+            area = min(1.0, area / max(ref, 1) * orig.shape[0] * orig.shape[1] / (h * w))
             if res:
                 a = np.asarray(res.model.matrix, dtype=np.float64)
                 a = a / a[2, 2]
@@ -237,7 +248,7 @@ def evaluate_stabilization(
         raise ValueError(f"{str(original)!r} has more frames than {str(stabilized)!r}")
     if count < 3:
         raise ValueError(f"videos must have at least 3 frames to evaluate; got {count}")
-    s_tr = 0.5 * (low_frequency_ratio(np.array(tx)) + low_frequency_ratio(np.array(ty)))
+    s_tr = low_frequency_ratio(np.array(trans))
     s_rot = low_frequency_ratio(np.array(rot))
     return StabilizationMetrics(
         cropping_scale=float(np.mean(crops)),

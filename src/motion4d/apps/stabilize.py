@@ -95,8 +95,9 @@ class StabilizeParams:
         Gaussian smoothing, frames (look-ahead ``ceil(3 sigma)``).
     window : int, default 60
         Frames per L1 window.
-    lookahead : int, default 30
-        Frames at the end of an L1 window that are re-solved by the next window.
+    lookahead : int, optional
+        Frames at the end of an L1 window that are re-solved by the next window
+        (``window // 2`` by default).
     threshold : float, default 2.0
         LO-RANSAC inlier threshold, pixels.
     max_features : int, default 400
@@ -114,7 +115,7 @@ class StabilizeParams:
     border: str = "crop"
     sigma: float = 15.0
     window: int = 60
-    lookahead: int = 30
+    lookahead: int | None = None
     threshold: float = 2.0
     max_features: int = 400
     max_zoom: float = 1.0
@@ -130,7 +131,8 @@ class StabilizeParams:
         check_positive(self.sigma, "sigma")
         check_positive(self.threshold, "threshold")
         check_int(self.window, "window", minimum=8)
-        check_int(self.lookahead, "lookahead", minimum=1, maximum=self.window - 4)
+        if self.lookahead is not None:
+            check_int(self.lookahead, "lookahead", minimum=1, maximum=self.window - 4)
         check_int(self.max_features, "max_features", minimum=8)
         if not 1.0 <= check_positive(self.max_zoom, "max_zoom") <= 1.5:
             raise ValueError(f"max_zoom must be in [1, 1.5]; got {self.max_zoom}")
@@ -367,7 +369,8 @@ class Stabilizer:
             scale_bounds=(1.0 / p.max_zoom, 1.1),
         )
         s = self._win_start
-        end = s + len(updates) if final else s + len(updates) - p.lookahead
+        lookahead = p.lookahead if p.lookahead is not None else p.window // 2
+        end = s + len(updates) if final else s + len(updates) - lookahead
         out = []
         while self._pending and self._pending[0][0] < end:
             idx, img = self._pending.popleft()

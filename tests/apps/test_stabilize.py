@@ -1,0 +1,75 @@
+"""Streaming stabilization on synthetic shaky videos with known camera paths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from motion4d.apps import StabilizeParams, Stabilizer, stabilize_frames
+from motion4d.synth import make_shaky_video
+
+
+def _jerk(paths, width, height):
+    corners = np.array([[0, 0, 1], [width, 0, 1], [width, height, 1], [0, height, 1]], float)
+    pts = np.einsum("tij,kj->tki", paths, corners)[..., :2]
+    d2 = pts[2:] - 2 * pts[1:-1] + pts[:-2]
+    return float(np.sqrt((d2**2).sum(-1).mean()))
+
+
+@pytest.fixture(scope="module")
+def video():
+    return make_shaky_video(height=96, width=128, num_frames=36, shift_jitter=2.0, rng=5)
+
+
+@pytest.mark.parametrize("smoothing", ["l1", "gaussian"])
+def test_estimated_path_is_stabilized(video, smoothing):
+    out = list(stabilize_frames(iter(video), smoothing=smoothing, sigma=4.0, window=24,
+                                lookahead=10))
+    assert [o.index for o in out] == list(range(video.num_frames))
+    warps = np.array([o.warp for o in out])
+    w, h = video.width, video.height
+    # the output path C_t W_t is far smoother than the input's (ground-truth cameras)
+    assert _jerk(video.cameras @ warps, w, h) < 0.35 * _jerk(video.cameras, w, h)
+    # crop mode never shows pixels from outside the input frame
+    assert all(o.image.reshape(-1, 3).max(axis=1).min() > 0 for o in out)
+
+
+def test_fill_border_mode_and_known_motion(video):
+    out = list(
+        stabilize_frames(iter(video), motions=video.motions, border="fill", window=16,
+                         lookahead=6)
+    )
+    assert len(out) == video.num_frames
+    assert out[0].image.shape == (video.height, video.width, 3)
+
+
+def test_memory_is_constant_in_video_length():
+    held = {}
+    for n in (40, 120):
+        v = make_shaky_video(height=16, width=24, num_frames=n, moving_object=False, rng=1)
+        for smoothing in ("l1", "gaussian"):
+            stab = Stabilizer(smoothing=smoothing, window=20, lookahead=8, sigma=3.0)
+            count = 0
+            for t in range(n):
+                frame = np.full((16, 24, 3), 128, np.uint8)
+                count += len(stab.push(frame, v.motions[t]))
+            count += len(stab.flush())
+            assert count == n
+            held[(n, smoothing)] = stab.max_buffered
+    assert held[(40, "l1")] == held[(120, "l1")] == 20
+    assert held[(40, "gaussian")] == held[(120, "gaussian")] == 10
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="did you mean 'gaussian'"):
+        StabilizeParams(smoothing="gausian")
+    with pytest.raises(ValueError, match="crop_ratio"):
+        StabilizeParams(crop_ratio=1.5)
+    with pytest.raises(ValueError, match="at least 2 frames"):
+        list(stabilize_frames([np.zeros((20, 20, 3), np.uint8)]))
+    stab = Stabilizer()
+    stab.push(np.zeros((20, 20, 3), np.uint8), np.eye(3))
+    with pytest.raises(ValueError, match="frame size changed"):
+        stab.push(np.zeros((20, 22, 3), np.uint8), np.eye(3))
+    with pytest.raises(ValueError, match="motion"):
+        stab.push(np.zeros((20, 20, 3), np.uint8), np.full((3, 3), np.nan))
