@@ -5,8 +5,9 @@ Definitions (the literature's implementations disagree, so they are exact here):
 - **Cropping ratio, scale** (Liu et al. [1]_): for every frame t a transform H_t from
   the original frame to the stabilized frame is fitted (SIFT matches, LO-RANSAC; an
   affine model, since only the upper-left block is read and a homography's extra
-  degrees of freedom make it unstable on few matches); its scale is ``s_t = sqrt(|det A_t|)`` of the upper-left 2 x 2 block A_t, and the ratio is
-  the mean over frames of ``min(1, 1 / s_t)``. It ignores black borders.
+  degrees of freedom make it unstable on few matches); its scale is
+  ``s_t = sqrt(|det A_t|)`` of the upper-left 2 x 2 block A_t, and the ratio is the
+  mean over frames of ``min(1, 1 / s_t)``. It ignores black borders.
 - **Cropping ratio, area**: the fraction of the original frame's area that survives in
   the largest axis-aligned rectangle of valid (non-border) pixels of the stabilized
   frame, ``mean_t min(1, area(R_t) / area(R'_t)) * min(1, 1 / s_t)^2``, where R_t and
