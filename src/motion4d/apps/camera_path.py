@@ -272,14 +272,15 @@ def l1_optimal_updates(
 
     rows_g = []
     if n >= 2:
-        data = sparse.lil_matrix((6 * (n - 1), nv))
-        k1 = np.zeros(6 * (n - 1))
-        for t in range(n - 1):
-            lin, k = _product_operator(f[t + 1])
-            data[6 * t : 6 * t + 6, 6 * (t + 1) : 6 * (t + 2)] = lin
-            data[6 * t : 6 * t + 6, 6 * t : 6 * t + 6] = -np.eye(6)
-            k1[6 * t : 6 * t + 6] = k
-        g = data.tocsr()
+        lins, ks = zip(*(_product_operator(f[t + 1]) for t in range(n - 1)), strict=True)
+        g = sparse.hstack(
+            [
+                sparse.csr_matrix((6 * (n - 1), 6)),
+                sparse.block_diag(lins, format="csr"),
+            ]
+        ) - sparse.hstack([sparse.identity(6 * (n - 1)), sparse.csr_matrix((6 * (n - 1), 6))])
+        g = g.tocsr()
+        k1 = np.concatenate(ks)
         for order in range(3):
             m = n - 1 - order
             if m < 1:
@@ -305,54 +306,39 @@ def l1_optimal_updates(
         a_rows.append(sparse.hstack([-gg, pad_l, -eye, pad_r]))
         b_rows.append(kk)
         off += m
-    # proximity: b + c and a - d bounded; inclusion: 4 corners x 2 coordinates
-    prox, inc = [], []
+    # per-frame rows on p_t = (dx, dy, a, b, c, d): proximity on b + c and a - d, then
+    # inclusion of the 4 corners (x and y), each as an upper and a lower bound
     tol = 1e-6  # slack for fixed updates from a previous window
-    for t in range(n):
-        base = 6 * t
-        for coef, bound in (({3: 1, 4: 1}, 0.05), ({2: 1, 5: -1}, 0.1)):
-            row = np.zeros(nx)
-            for j, v in coef.items():
-                row[base + j] = v
-            prox.extend([(row, bound), (-row, bound)])
-        for cx, cy in corners:
-            rx = np.zeros(nx)
-            rx[[base + 2, base + 3, base + 0]] = (cx, cy, 1.0)
-            ry = np.zeros(nx)
-            ry[[base + 4, base + 5, base + 1]] = (cx, cy, 1.0)
-            inc.extend([(rx, width + tol), (-rx, tol), (ry, height + tol), (-ry, tol)])
-    extra = np.array([r for r, _ in prox + inc])
-    a_rows.append(sparse.csr_matrix(extra))
-    b_rows.append(np.array([b for _, b in prox + inc]))
+    block, bound = [], []
+    for coef, lim in (((0, 0, 0, 1, 1, 0), 0.05), ((0, 0, 1, 0, 0, -1), 0.1)):
+        block += [coef, tuple(-v for v in coef)]
+        bound += [lim, lim]
+    for cx, cy in corners:
+        rx, ry = (1.0, 0, cx, cy, 0, 0), (0, 1.0, 0, 0, cx, cy)
+        block += [rx, tuple(-v for v in rx), ry, tuple(-v for v in ry)]
+        bound += [width + tol, tol, height + tol, tol]
+    per_frame = sparse.kron(sparse.identity(n), sparse.csr_matrix(np.array(block, float)))
+    a_rows.append(sparse.hstack([per_frame, sparse.csr_matrix((per_frame.shape[0], nx - nv))]))
+    b_rows.append(np.tile(bound, n))
     a_ub = sparse.vstack(a_rows, format="csr")
     b_ub = np.concatenate(b_rows)
     lower = np.full(nx, -np.inf)
     upper = np.full(nx, np.inf)
     lower[nv:] = 0.0
-    for t in range(n):
-        base = 6 * t
-        lower[base + 2], upper[base + 2] = scale_bounds
-        lower[base + 5], upper[base + 5] = scale_bounds
-        lower[base + 3], upper[base + 3] = -0.1, 0.1
-        lower[base + 4], upper[base + 4] = -0.1, 0.1
+    for j in (2, 5):
+        lower[j:nv:6], upper[j:nv:6] = scale_bounds
+    for j in (3, 4):
+        lower[j:nv:6], upper[j:nv:6] = -0.1, 0.1
     a_eq, b_eq = None, None
-    eq = []
-    for t in range(n):
-        base = 6 * t
-        if model == "similarity":
-            eq.append(({base + 2: 1, base + 5: -1}, 0.0))
-            eq.append(({base + 3: 1, base + 4: 1}, 0.0))
-        elif model == "translation":
-            for j, v in ((2, 1.0), (3, 0.0), (4, 0.0), (5, 1.0)):
-                lower[base + j] = upper[base + j] = v
-    if eq:
-        a_eq = sparse.lil_matrix((len(eq), nx))
-        b_eq = np.zeros(len(eq))
-        for i, (coef, val) in enumerate(eq):
-            for j, v in coef.items():
-                a_eq[i, j] = v
-            b_eq[i] = val
-        a_eq = a_eq.tocsr()
+    if model == "similarity":  # a = d and b = -c
+        eq_block = sparse.csr_matrix(np.array([[0, 0, 1.0, 0, 0, -1.0], [0, 0, 0, 1.0, 1.0, 0]]))
+        a_eq = sparse.hstack(
+            [sparse.kron(sparse.identity(n), eq_block), sparse.csr_matrix((2 * n, nx - nv))]
+        ).tocsr()
+        b_eq = np.zeros(2 * n)
+    elif model == "translation":
+        for j, v in ((2, 1.0), (3, 0.0), (4, 0.0), (5, 1.0)):
+            lower[j:nv:6] = upper[j:nv:6] = v
     if nf:
         p_fixed = _matrix_to_params(np.asarray(fixed)[:n])
         lower[: 6 * len(p_fixed)] = p_fixed.ravel()
