@@ -5,10 +5,16 @@ motion layer whose pixels are related between frames by its parametric motion. T
 background motion between consecutive frames is a homography fitted by LO-RANSAC
 (`motion4d.geometry.lo_ransac`) to KLT tracks (`motion4d.track.KLTTracker`) outside the
 object masks. The hole of frame t (the dilated object mask) is filled from the other
-frames of a window of ``2 radius + 1`` frames, each aligned to frame t by the composed
-background homographies, nearest frame first, wherever that frame shows background
-there; the previous output frame (already completed, aligned the same way) serves as a
-running background mosaic that carries pixels seen further in the past. Pixels never
+frames of a window of ``2 radius + 1`` frames wherever they show background there. Each
+frame s is aligned to frame t by a homography fitted to the
+background tracks the two frames share around the hole (the local background plane: a
+3-D background has parallax that one global homography misaligns), or by the composed
+inter-frame homographies where too few such tracks exist. The aligned frames are ranked
+by their error on a band around the hole (after a per-channel exposure gain fitted on
+that band) and the best-aligned ones fill the hole first (temporal distance breaks
+ties). The previous output frame (already completed, aligned by the composed
+homographies) joins them as a running background mosaic that carries pixels seen
+further in the past. Pixels never
 seen are filled by spatial inpainting (Telea [2]_ or Navier-Stokes [3]_, OpenCV's
 ``inpaint``).
 
@@ -116,6 +122,13 @@ class ObjectRemover:
         Spatial fallback for pixels never seen.
     max_features : int, default 500
         KLT features tracked at once.
+    local_margin : int, default 48
+        Tracks within this many pixels of the hole's bounding box (or its size, if
+        larger) align each other frame to frame t by their own homography.
+    ring : int, default 6
+        Width in pixels of the band around the hole on which each aligned frame's
+        exposure gain and alignment error are measured; the best-aligned frames fill
+        the hole first.
     seed : int, default 0
     """
 
@@ -127,6 +140,8 @@ class ObjectRemover:
         threshold: float = 2.0,
         inpaint: str = "telea",
         max_features: int = 500,
+        local_margin: int = 48,
+        ring: int = 6,
         seed: int = 0,
     ) -> None:
         from motion4d.track import KLTTracker
@@ -135,6 +150,9 @@ class ObjectRemover:
         self.dilate = check_int(dilate, "dilate", minimum=0)
         self.threshold = check_positive(threshold, "threshold")
         self.inpaint = check_choice(inpaint, INPAINT_METHODS, "inpainting method")
+        self.local_margin = check_int(local_margin, "local_margin", minimum=0)
+        self.ring = check_int(ring, "ring", minimum=1)
+        self._last_tracks = (np.zeros(0, np.int64), np.zeros((0, 2)))
         self._tracker = KLTTracker(
             max_features=max_features,
             detect_interval=1,
@@ -161,6 +179,7 @@ class ObjectRemover:
         xi = np.clip(np.round(pts).astype(int), [0, 0], [w - 1, h - 1])
         keep = ~hole[xi[:, 1], xi[:, 0]]
         self._prev_pts = (ids[keep], pts[keep], hole)
+        self._last_tracks = (ids[keep], pts[keep])
         if prev is None:
             return np.eye(3)
         _, a, b = np.intersect1d(prev[0], ids[keep], assume_unique=True, return_indices=True)
@@ -177,6 +196,21 @@ class ObjectRemover:
                 return m / m[2, 2]
         self.num_failed += 1
         return np.eye(3)
+
+    def _local_homography(self, local_t, tracks_s, fallback: np.ndarray) -> np.ndarray:
+        """Homography t -> s fitted to the shared background tracks near the hole."""
+        from motion4d.geometry import HomographyModel, lo_ransac
+
+        _, a, b = np.intersect1d(local_t[0], tracks_s[0], assume_unique=True, return_indices=True)
+        if len(a) < 16:
+            return fallback
+        res = lo_ransac(
+            local_t[1][a], tracks_s[1][b], HomographyModel, threshold=self.threshold, rng=self._rng
+        )
+        if not res or res.num_inliers < 12:
+            return fallback
+        m = np.array(res.model.matrix, dtype=np.float64)
+        return m / m[2, 2]
 
     def push(self, frame: np.ndarray, mask: np.ndarray) -> list[RemovedFrame]:
         """Add the next frame and its object mask; returns the frames that are ready.
@@ -204,7 +238,7 @@ class ObjectRemover:
         ids, pts = self._tracker.update(img)
         f = self._background_motion(ids, pts, hole)
         g = self._buffer[-1][3] @ f if self._buffer else np.eye(3)
-        self._buffer.append([self._count, img, hole, g / g[2, 2]])
+        self._buffer.append([self._count, img, hole, g / g[2, 2], self._last_tracks])
         self._count += 1
         self.max_buffered = max(self.max_buffered, len(self._buffer))
         out = []
@@ -224,7 +258,7 @@ class ObjectRemover:
 
         t = self._next_out
         pos = next(i for i, e in enumerate(self._buffer) if e[0] == t)
-        _, img, hole, g_t = self._buffer[pos]
+        _, img, hole, g_t, tracks_t = self._buffer[pos]
         out = img.copy()
         todo = hole.copy()
         from_video = np.zeros_like(hole)
@@ -233,27 +267,61 @@ class ObjectRemover:
         order = sorted(
             (e for e in self._buffer if e[0] != t), key=lambda e: (abs(e[0] - t), e[0] < t)
         )
-        sources = [(e[1], ~e[2], np.linalg.solve(e[3], g_t)) for e in order]
+        sources = [(e[1], ~e[2], np.linalg.solve(e[3], g_t), e[4]) for e in order]
         if self._last is not None:
             last_img, last_valid, last_g = self._last
-            sources.append((last_img, last_valid, np.linalg.solve(last_g, g_t)))
+            sources.append((last_img, last_valid, np.linalg.solve(last_g, g_t), None))
         ys, xs = np.nonzero(todo)
         if len(ys):
-            y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+            hh, ww = hole.shape
+            pad = self.ring
+            y0, y1 = max(ys.min() - pad, 0), min(ys.max() + 1 + pad, hh)
+            x0, x1 = max(xs.min() - pad, 0), min(xs.max() + 1 + pad, ww)
             shift = np.array([[1.0, 0, x0], [0, 1.0, y0], [0, 0, 1.0]])
             size = (int(x1 - x0), int(y1 - y0))
-            for src, valid, h_ts in sources:
-                if not todo[y0:y1, x0:x1].any():
-                    break
+            box = (slice(y0, y1), slice(x0, x1))
+            hole_box = todo[box]
+            ring = ndimage.binary_dilation(hole_box, iterations=pad) & ~hole_box
+            target = img[box].astype(np.float32)
+            margin = max(self.local_margin, x1 - x0, y1 - y0)
+            pts_t = tracks_t[1]
+            near = (
+                (pts_t[:, 0] > x0 - margin)
+                & (pts_t[:, 0] < x1 + margin)
+                & (pts_t[:, 1] > y0 - margin)
+                & (pts_t[:, 1] < y1 + margin)
+            )
+            local_t = (tracks_t[0][near], pts_t[near])
+            candidates = []
+            for rank, (src, valid, h_ts, tracks_s) in enumerate(sources):
+                if tracks_s is not None:
+                    h_ts = self._local_homography(local_t, tracks_s, h_ts)
                 m = h_ts @ shift
-                warped = cv2.warpPerspective(src, m, size, flags=flags)
+                warped = cv2.warpPerspective(src, m, size, flags=flags).astype(np.float32)
                 ok = cv2.warpPerspective(valid.astype(np.uint8), m, size, flags=nearest) > 0
                 # keep clear of the source's own hole edges (bilinear taps)
                 ok = ndimage.binary_erosion(ok, iterations=1, border_value=0)
-                take = ok & todo[y0:y1, x0:x1]
-                out[y0:y1, x0:x1][take] = warped[take]
-                todo[y0:y1, x0:x1] &= ~take
-                from_video[y0:y1, x0:x1] |= take
+                if not (ok & hole_box).any():
+                    continue
+                ring_ok = ring & ok
+                if ring_ok.sum() >= 20:
+                    # exposure gain and alignment error on the ring around the hole
+                    gain = target[ring_ok].mean(0) / np.maximum(warped[ring_ok].mean(0), 1.0)
+                    gain = np.clip(gain, 0.8, 1.25)
+                    err = float(np.abs(warped[ring_ok] * gain - target[ring_ok]).mean())
+                else:
+                    gain, err = np.ones(3, np.float32), np.inf
+                candidates.append((err, rank, warped * gain, ok))
+            # best-aligned frames first (ties, e.g. no ring, by temporal distance)
+            for _, _, warped, ok in sorted(candidates, key=lambda c: (c[0], c[1])):
+                take = ok & todo[box]
+                if not take.any():
+                    continue
+                out[box][take] = np.clip(warped[take] + 0.5, 0, 255).astype(np.uint8)
+                todo[box] &= ~take
+                from_video[box] |= take
+                if not todo[box].any():
+                    break
         if todo.any():
             out = inpaint_frame(out, todo, method=self.inpaint)
         self._last = (out, ~todo, g_t)
