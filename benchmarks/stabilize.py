@@ -149,22 +149,22 @@ def clip(src: Path, dst: Path, frames: int | None) -> Path:
     return dst
 
 
-def speed_given_motion(num_frames: int = 90) -> tuple[float, float, int]:
+def speed_given_motion(num_frames: int = 90) -> dict[str, tuple[float, float]]:
+    """Frames per second of wall time and of process CPU time, motions given."""
     video = make_shaky_video(height=480, width=640, num_frames=num_frames, rng=1)
     frames = list(video)
     motions = video.motions
-    rates = []
-    held = 0
+    rates = {}
     for smoothing in ("l1", "gaussian"):
         stab = Stabilizer(smoothing=smoothing)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         n = 0
         for f, m in zip(frames, motions, strict=True):
             n += len(stab.push(f, m))
         n += len(stab.flush())
-        rates.append(n / (time.perf_counter() - t0))
-        held = max(held, stab.max_buffered)
-    return rates[0], rates[1], held
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        rates[smoothing] = (n / wall, n / cpu, stab.max_buffered)
+    return rates
 
 
 def main() -> None:
@@ -189,8 +189,9 @@ def main() -> None:
 
     peers = {
         "input (no stabilization)": None,
-        "motion4d l1 (crop 0.9)": lambda s, d: stabilize_video(s, d, smoothing="l1"),
-        "motion4d gaussian (crop 0.9)": lambda s, d: stabilize_video(s, d, smoothing="gaussian"),
+        "motion4d l1, fill (default)": lambda s, d: stabilize_video(s, d),
+        "motion4d gaussian, fill": lambda s, d: stabilize_video(s, d, smoothing="gaussian"),
+        "motion4d l1, crop 0.9": lambda s, d: stabilize_video(s, d, border="crop", crop_ratio=0.9),
         "ffmpeg deshake (PyAV)": run_deshake,
         "OpenCV recipe (r=50)": run_opencv_recipe,
         "vidgear Stabilizer": run_vidgear,
@@ -229,12 +230,13 @@ def main() -> None:
                 f"| {m.distortion:.3f} | {m.itf_psnr:.2f} | {fps:.1f} |",
                 flush=True,
             )
-    l1_fps, g_fps, held = speed_given_motion()
+    rates = speed_given_motion()
     print()
-    print(
-        f"smoothing + warping given the motion, 640x480, 90 frames in memory: "
-        f"l1 {l1_fps:.1f} fps, gaussian {g_fps:.1f} fps; at most {held} frames held"
-    )
+    for name, (wall, cpu, held) in rates.items():
+        print(
+            f"smoothing + warping given the motion, 640x480, 90 frames in memory, {name}: "
+            f"{wall:.1f} fps wall, {cpu:.1f} fps of process CPU time; {held} frames held"
+        )
     sys.stdout.flush()
 
 

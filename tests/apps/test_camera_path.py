@@ -31,9 +31,11 @@ def shaky():
 def _inside(update, width, height, ratio):
     c = np.c_[crop_window(width, height, ratio), np.ones(4)] @ update.T
     xy = c[:, :2] / c[:, 2:]
-    return (xy >= -1e-4).all() and (xy[:, 0] <= width + 1e-4).all() and (
-        xy[:, 1] <= height + 1e-4
-    ).all()
+    return (
+        (xy >= -1e-4).all()
+        and (xy[:, 0] <= width + 1e-4).all()
+        and (xy[:, 1] <= height + 1e-4).all()
+    )
 
 
 def test_cumulative_path_inverts_the_motions(shaky):
@@ -46,8 +48,9 @@ def test_cumulative_path_inverts_the_motions(shaky):
 def test_l1_path_removes_jitter_inside_the_crop(shaky, model):
     w, h = 640, 480  # the jitter is small against this frame, the crop keeps room
     if model == "translation":  # translations cannot undo rotation jitter
-        shaky = make_shaky_video(height=48, width=64, num_frames=50, shift_jitter=1.5,
-                                 rotation_jitter=0.0, rng=4)
+        shaky = make_shaky_video(
+            height=48, width=64, num_frames=50, shift_jitter=1.5, rotation_jitter=0.0, rng=4
+        )
     updates = l1_optimal_updates(shaky.motions, w, h, crop_ratio=0.9, model=model)
     path = cumulative_path(shaky.motions)
     assert _corner_jerk(path @ updates, w, h) < 0.1 * _corner_jerk(path, w, h)
@@ -66,8 +69,9 @@ def _l1_objective(motions, updates):
     """The LP's objective, recomputed from the matrices (Grundmann et al. eq. 6-8)."""
 
     def params(m):
-        return np.stack([m[..., 0, 2], m[..., 1, 2], m[..., 0, 0], m[..., 0, 1],
-                         m[..., 1, 0], m[..., 1, 1]], -1)
+        return np.stack(
+            [m[..., 0, 2], m[..., 1, 2], m[..., 0, 0], m[..., 0, 1], m[..., 1, 0], m[..., 1, 1]], -1
+        )
 
     r1 = params(motions[1:] @ updates[1:]) - params(updates[:-1])
     r2, c = np.diff(r1, axis=0), np.array([1, 1, 100, 100, 100, 100.0])
@@ -110,7 +114,8 @@ def test_gaussian_updates_and_crop_limit(shaky):
     lin = np.tile(np.eye(3), (30, 1, 1))
     lin[:, 0, 2] = np.arange(30) * 1.5
     np.testing.assert_allclose(
-        gaussian_path_updates(lin, sigma=3.0)[10:20], np.broadcast_to(np.eye(3), (10, 3, 3)),
+        gaussian_path_updates(lin, sigma=3.0)[10:20],
+        np.broadcast_to(np.eye(3), (10, 3, 3)),
         atol=1e-9,
     )
 

@@ -16,8 +16,9 @@ def _psnr(image, truth, mask):
 
 @pytest.fixture(scope="module")
 def video():
-    return make_shaky_video(height=72, width=96, num_frames=30, shift_jitter=1.5,
-                            object_velocity=(-2.0, 0.5), rng=7)
+    return make_shaky_video(
+        height=72, width=96, num_frames=30, shift_jitter=1.5, object_velocity=(-2.0, 0.5), rng=7
+    )
 
 
 def test_seen_background_beats_per_frame_inpainting(video):
@@ -33,8 +34,10 @@ def test_seen_background_beats_per_frame_inpainting(video):
         ours.append(_psnr(o.image, truth, seen))
         base.append(_psnr(inpaint_frame(video.frame(o.index), masks[o.index]), truth, seen))
         # outside the hole the frame is untouched
-        np.testing.assert_array_equal(o.image[~(o.from_video | o.inpainted)],
-                                      video.frame(o.index)[~(o.from_video | o.inpainted)])
+        np.testing.assert_array_equal(
+            o.image[~(o.from_video | o.inpainted)],
+            video.frame(o.index)[~(o.from_video | o.inpainted)],
+        )
     assert len(ours) >= 20
     assert np.mean(ours) >= np.mean(base) + 5.0
     # most of the hole was visible in other frames; the rest was inpainted

@@ -23,8 +23,17 @@ def video():
 
 @pytest.mark.parametrize("smoothing", ["l1", "gaussian"])
 def test_estimated_path_is_stabilized(video, smoothing):
-    out = list(stabilize_frames(iter(video), smoothing=smoothing, sigma=4.0, window=24,
-                                lookahead=10))
+    out = list(
+        stabilize_frames(
+            iter(video),
+            smoothing=smoothing,
+            sigma=4.0,
+            window=24,
+            lookahead=10,
+            border="crop",
+            crop_ratio=0.9,
+        )
+    )
     assert [o.index for o in out] == list(range(video.num_frames))
     warps = np.array([o.warp for o in out])
     w, h = video.width, video.height
@@ -36,11 +45,15 @@ def test_estimated_path_is_stabilized(video, smoothing):
 
 def test_fill_border_mode_and_known_motion(video):
     out = list(
-        stabilize_frames(iter(video), motions=video.motions, border="fill", window=16,
-                         lookahead=6)
+        stabilize_frames(iter(video), motions=video.motions, border="fill", window=16, lookahead=6)
     )
     assert len(out) == video.num_frames
     assert out[0].image.shape == (video.height, video.width, 3)
+    warps = np.array([o.warp for o in out])
+    w, h = video.width, video.height
+    assert _jerk(video.cameras @ warps, w, h) < 0.2 * _jerk(video.cameras, w, h)
+    # no black border: what leaves the input is filled from earlier output frames
+    assert all(o.image.reshape(-1, 3).max(axis=1).min() > 0 for o in out)
 
 
 def test_memory_is_constant_in_video_length():

@@ -6,11 +6,12 @@ points by LO-RANSAC (`motion4d.geometry.lo_ransac`) with a similarity, affine or
 homography model, so points on independently moving objects are rejected as outliers.
 The path is smoothed by a Gaussian filter or by the L1-optimal camera path of
 Grundmann, Kwatra and Essa [1]_ (`motion4d.apps.camera_path`), and each frame is warped
-by its update transform ``B_t``. Borders are either cropped (the centred crop window of
+by its update transform ``B_t``. Borders are either warped in full and filled from the
+previous stabilized frame (already aligned with the current one in the stabilized
+coordinates: a running mosaic, the full-frame idea of Matsushita et al. [2]_ without
+their motion inpainting), the default, or cropped (the centred crop window of
 `crop_ratio` is scaled back to the full frame; the L1 path keeps it free of black by
-construction, the Gaussian path is shrunk towards the input where it would not be) or
-warped in full and filled from the previous stabilized frame (already aligned with the
-current one in the stabilized coordinates, a simple mosaic fill).
+construction, the Gaussian path is shrunk towards the input where it would not be).
 
 Memory is constant in the video length: the L1 path is solved in overlapping windows
 of `window` frames whose first three updates are fixed to the previous window's
@@ -22,6 +23,8 @@ References
 ----------
 .. [1] M. Grundmann, V. Kwatra, I. Essa, "Auto-directed video stabilization with robust
    L1 optimal camera paths", CVPR 2011.
+.. [2] Y. Matsushita, E. Ofek, W. Ge, X. Tang, H.-Y. Shum, "Full-frame video
+   stabilization with motion inpainting", IEEE TPAMI 28(7), 2006.
 """
 
 from __future__ import annotations
@@ -73,7 +76,7 @@ SMOOTHING.register(
 )
 SMOOTHING.register("gaussian", "gaussian", summary="Gaussian low-pass of the camera path")
 
-BORDER_MODES = ("crop", "fill")
+BORDER_MODES = ("fill", "crop")
 
 
 @dataclass(frozen=True)
@@ -86,11 +89,15 @@ class StabilizeParams:
         Inter-frame motion model fitted by LO-RANSAC.
     smoothing : {"l1", "gaussian"}, default "l1"
         Path smoother.
-    crop_ratio : float, default 0.9
-        Side of the centred crop window over the frame side (0.9 keeps 81 % of the area).
-    border : {"crop", "fill"}, default "crop"
-        Scale the crop window to the frame, or warp the whole frame and fill the holes
-        from the previous stabilized frame.
+    crop_ratio : float, default 0.8
+        Side of the centred crop window over the frame side. With ``border="crop"`` the
+        window is the output (0.9 keeps 81 % of the area); with ``"fill"`` it is the part
+        of every output frame guaranteed to come from the current input frame (the L1
+        path's inclusion constraint), the rest being filled.
+    border : {"fill", "crop"}, default "fill"
+        Warp the whole frame and fill what falls outside the input from the previous
+        stabilized frame (already aligned in the stabilized coordinates: a running
+        mosaic), or scale the crop window up to the frame.
     sigma : float, default 15
         Gaussian smoothing, frames (look-ahead ``ceil(3 sigma)``).
     window : int, default 60
@@ -111,8 +118,8 @@ class StabilizeParams:
 
     model: str = "similarity"
     smoothing: str = "l1"
-    crop_ratio: float = 0.9
-    border: str = "crop"
+    crop_ratio: float = 0.8
+    border: str = "fill"
     sigma: float = 15.0
     window: int = 60
     lookahead: int | None = None

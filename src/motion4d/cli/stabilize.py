@@ -23,8 +23,8 @@ def stabilize_command(
     smoothing: Annotated[str, typer.Option("--smoothing", help="l1 or gaussian.")] = "l1",
     crop_ratio: Annotated[
         float, typer.Option("--crop-ratio", help="Crop window side over the frame side.")
-    ] = 0.9,
-    border: Annotated[str, typer.Option("--border", help="crop or fill.")] = "crop",
+    ] = 0.8,
+    border: Annotated[str, typer.Option("--border", help="fill or crop.")] = "fill",
     sigma: Annotated[float, typer.Option("--sigma", help="Gaussian smoothing, frames.")] = 15.0,
     window: Annotated[int, typer.Option("--window", help="Frames per L1 window.")] = 60,
     list_methods: Annotated[
