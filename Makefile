@@ -35,6 +35,7 @@ test: $(STAMP) chromium
 
 # Each benchmark prints a markdown table; copies land in bench_out/ (see benchmarks/RESULTS.md).
 bench: $(STAMP)
+	$(BIN)/pip install --quiet -e '.[all,bench]'
 	mkdir -p bench_out
 	$(BIN)/python benchmarks/flow_middlebury.py --data $(DATA)/middlebury | tee bench_out/flow_middlebury.md
 	$(BIN)/python benchmarks/flow_memory.py --frames 300 --method fast | tee bench_out/flow_memory.md
