@@ -153,7 +153,7 @@ def video_flows(frames, flow_method):
 def run_method(method, frames, flows, flow_seconds, num_layers):
     """Segment with precomputed flows; seconds per frame include the flow when it is used."""
     name, options = VARIANTS.get(method, (method, {}))
-    uses_flow = VIDEO_METHODS[name].needs_flow
+    uses_flow = VIDEO_METHODS[name].meta["needs_flow"]
     res = segment_video(
         frames,
         method=name,

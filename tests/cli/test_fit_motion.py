@@ -54,7 +54,7 @@ def test_csv_affine_with_header_and_modes(tmp_path, capsys):
 @pytest.mark.parametrize(
     "args,match",
     [
-        (["--model", "projective"], "model must be one of"),
+        (["--model", "projective"], "unknown motion model"),
         (["--robust", "magsac"], "--robust"),
         (["--threshold", "-1"], "threshold"),
     ],

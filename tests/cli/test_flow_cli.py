@@ -27,7 +27,8 @@ def _lines(capsys):
 def test_list_methods_default_first(capsys):
     assert run(["flow", "--list-methods"]) == 0
     lines, _ = _lines(capsys)
-    assert lines == list(METHODS)
+    assert [line.split()[0] for line in lines] == list(METHODS)
+    assert all(line.endswith(METHODS[line.split()[0]].summary) for line in lines)
 
 
 def test_flow_two_images_with_viz_and_eval(pair, tmp_path, capsys):

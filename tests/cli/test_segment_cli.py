@@ -20,8 +20,9 @@ def clip(tmp_path_factory):
 
 def test_list_methods_default_first(capsys):
     assert run(["segment", "--list-methods"]) == 0
-    out = capsys.readouterr().out.split()
-    assert out == list(VIDEO_METHODS)
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [line.split()[0] for line in lines] == list(VIDEO_METHODS)
+    assert all(line.endswith(VIDEO_METHODS[line.split()[0]].summary) for line in lines)
 
 
 def test_segment_writes_label_maps_and_overlay(clip, tmp_path, capsys):
@@ -56,7 +57,7 @@ def test_bad_input_exit_2_without_output(clip, tmp_path, capsys):
     assert run(["segment", str(d), "-o", str(out), "--layers", "200"]) == 2
     assert "num_layers" in capsys.readouterr().err and not out.exists()
     assert run(["segment", str(d), "-o", str(out), "--method", "nope"]) == 2
-    assert "unknown method" in capsys.readouterr().err
+    assert "unknown video segmentation method" in capsys.readouterr().err
     assert run(["segment", str(d)]) == 2
     assert "--output" in capsys.readouterr().err
     assert run(["segment", str(tmp_path / "missing"), "-o", str(out)]) == 2

@@ -36,7 +36,9 @@ def _json_lines(capsys):
 def test_list_methods_default_first(capsys):
     assert run(["segment-tracks", "--list-methods"]) == 0
     out, _ = capsys.readouterr()
-    assert out.split() == list(METHODS)
+    lines = out.strip().splitlines()
+    assert [line.split()[0] for line in lines] == list(METHODS)
+    assert all(line.endswith(METHODS[line.split()[0]].summary) for line in lines)
 
 
 def test_directory_json_output(inputs, capsys):
@@ -73,7 +75,7 @@ def test_labels_in_file_are_not_used(inputs, tmp_path, capsys):
         ("nan", ["--method", "lsa"], "needs complete"),
         ("ok", ["--motions", "999"], "must not exceed"),
         ("single", [], "at least 2 trajectories"),
-        ("ok", ["--method", "magic"], "--method"),
+        ("ok", ["--method", "magic"], "unknown trajectory segmentation method"),
         ("ok", ["--format", "xml"], "--format"),
     ],
 )

@@ -57,7 +57,8 @@ def test_particles_on_an_image_folder(tmp_path, capsys):
 
 def test_list_methods(capsys):
     assert run(["track", "--list-methods"]) == 0
-    assert capsys.readouterr().out.split()[0] == "klt"
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [line.split()[0] for line in lines] == ["klt", "particles", "sift", "orb", "mser"]
 
 
 def _error(capsys, argv):

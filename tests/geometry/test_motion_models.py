@@ -161,7 +161,7 @@ def test_homography_refine_reduces_transfer_error():
 def test_registry():
     assert set(MODELS) == {"translation", "euclidean", "similarity", "affine", "homography"}
     assert get_model("affine") is AffineModel
-    with pytest.raises(ValueError, match="model must be one of"):
+    with pytest.raises(ValueError, match="unknown motion model 'projective'"):
         get_model("projective")
 
 

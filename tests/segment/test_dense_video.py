@@ -147,7 +147,7 @@ def test_bad_input(seq):
         segment_video(seq.frames, flows=seq.flows, num_layers=1000)
     with pytest.raises(ValueError, match="flows"):
         segment_video(seq.frames, flows=seq.flows[:, :10])
-    with pytest.raises(ValueError, match="unknown method"):
+    with pytest.raises(ValueError, match="unknown video segmentation method"):
         segment_video(seq.frames, method="magic")
     with pytest.raises(ValueError, match="background_layers"):
         segment_video(seq.frames, flows=seq.flows, background_layers=0)

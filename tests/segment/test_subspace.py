@@ -124,7 +124,7 @@ def test_bad_input_errors():
         segment_tracks(d.tracks, num_motions=21)
     with pytest.raises(ValueError, match="at least 2 trajectories"):
         segment_tracks(d.measurement[:, :1], num_motions=1)
-    with pytest.raises(ValueError, match="method must be one of"):
+    with pytest.raises(ValueError, match="unknown trajectory segmentation method 'nope'"):
         segment_tracks(d.tracks, method="nope")
     with pytest.raises(ValueError, match=r"\(2F, N\)"):
         segment_tracks(np.zeros((5, 10)))

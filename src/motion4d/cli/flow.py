@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from motion4d.cli.app import UserError, app, check_output_dir, progress_iter
+from motion4d.cli.app import UserError, app, check_output_dir, print_methods, progress_iter
 
 _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp"}
 
@@ -15,10 +15,7 @@ _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".p
 def _method_or_fail(method: str | None) -> str:
     from motion4d.flow import METHODS
 
-    name = method or next(iter(METHODS))
-    if name not in METHODS:
-        raise UserError(f"unknown flow method {name!r}; choose one of: {', '.join(METHODS)}")
-    return name
+    return METHODS.resolve(method)
 
 
 def _flow_pair(image0: Path, image1: Path, output: Path, method: str, viz: Path | None) -> None:
@@ -92,8 +89,7 @@ def flow_command(
     from motion4d.flow import METHODS
 
     if list_methods:
-        for name in METHODS:
-            typer.echo(name)
+        print_methods(METHODS)
         return
     name = _method_or_fail(method)
     if not inputs:

@@ -9,6 +9,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
+from motion4d._validate import check_choice
 from motion4d.cli.app import UserError, app
 
 
@@ -90,6 +91,7 @@ def fit_motion_json(
     from motion4d.geometry import get_model, ransac
 
     cls = get_model(model)
+    check_choice(robust, ("none", "ransac", "lo-ransac"), "--robust")
     if robust == "none":
         fitted = cls.estimate(src, dst)
         if not fitted:
@@ -97,7 +99,7 @@ def fit_motion_json(
         res = fitted.residuals(src, dst)
         inliers = np.arange(len(res))
         rmse = float(np.sqrt(np.mean(res**2)))
-    elif robust in ("ransac", "lo-ransac"):
+    else:
         result = ransac(
             src, dst, cls, threshold=threshold, local_optimization=robust == "lo-ransac", rng=seed
         )
@@ -106,8 +108,6 @@ def fit_motion_json(
         fitted = result.model
         inliers = result.inlier_indices
         rmse = result.rmse
-    else:
-        raise UserError(f"--robust must be one of none, ransac, lo-ransac; got {robust!r}")
     return {
         "model": model,
         "matrix": fitted.matrix.tolist(),

@@ -8,7 +8,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from motion4d.cli.app import UserError, app, check_output_dir, progress_iter
+from motion4d.cli.app import UserError, app, check_output_dir, print_methods, progress_iter
 
 _UNLABELLED_PNG = 255
 
@@ -88,19 +88,13 @@ def segment_command(
     from motion4d.segment.video import VIDEO_METHODS, segment_video
 
     if list_methods:
-        for name in VIDEO_METHODS:
-            typer.echo(name)
+        print_methods(VIDEO_METHODS)
         return
-    name = method or next(iter(VIDEO_METHODS))
-    if name not in VIDEO_METHODS:
-        raise UserError(f"unknown method {name!r}; choose one of: {', '.join(VIDEO_METHODS)}")
+    name = VIDEO_METHODS.resolve(method)
     if flow_method is not None:
         from motion4d.flow import METHODS
 
-        if flow_method not in METHODS:
-            raise UserError(
-                f"unknown flow method {flow_method!r}; choose one of: {', '.join(METHODS)}"
-            )
+        METHODS.resolve(flow_method)
     if video is None:
         raise UserError("give a video file, an image folder or a glob pattern")
     if output is None:

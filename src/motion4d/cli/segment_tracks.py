@@ -8,7 +8,8 @@ from pathlib import Path
 
 import typer
 
-from motion4d.cli.app import UserError, app, progress_iter
+from motion4d._validate import check_choice
+from motion4d.cli.app import UserError, app, print_methods, progress_iter
 
 
 @app.command("segment-tracks")
@@ -33,16 +34,12 @@ def segment_tracks_command(
     from motion4d.segment import METHODS, segment_tracks
 
     if list_methods:
-        for name in METHODS:
-            print(name)
+        print_methods(METHODS)
         return
     if not inputs:
         raise UserError("give at least one INPUT (a .mat / .npz file or a directory)")
-    method = method or next(iter(METHODS))
-    if method not in METHODS:
-        raise UserError(f"--method must be one of {', '.join(METHODS)}; got {method!r}")
-    if output_format not in ("json", "text"):
-        raise UserError(f"--format must be 'json' or 'text'; got {output_format!r}")
+    method = METHODS.resolve(method)
+    check_choice(output_format, ("json", "text"), "--format")
     if motions is not None and motions < 1:
         raise UserError(f"--motions must be >= 1; got {motions}")
     files: list[Path] = []

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from motion4d.cli.app import UserError, app, progress_iter
+from motion4d.cli.app import UserError, app, print_methods, progress_iter
 
 
 def _tracker_options(
@@ -31,11 +31,7 @@ def _tracker_options(
             raise UserError("--flow-method applies to --method particles only")
         from motion4d.flow import METHODS as FLOW_METHODS
 
-        if flow_method not in FLOW_METHODS:
-            raise UserError(
-                f"unknown flow method {flow_method!r}; choose one of: {', '.join(FLOW_METHODS)}"
-            )
-        opts["flow_method"] = flow_method
+        opts["flow_method"] = FLOW_METHODS.resolve(flow_method)
     return opts
 
 
@@ -71,15 +67,13 @@ def track_command(
     from motion4d.track import METHODS, save_tracks, write_overlay
 
     if list_methods:
-        for name, m in METHODS.items():
-            typer.echo(f"{name}\t{m.summary}")
+        print_methods(METHODS)
         return
     if video is None:
         raise UserError("give a video file, image folder or glob pattern")
     if output is None:
         raise UserError("missing option -o / --output")
-    if method not in METHODS:
-        raise UserError(f"unknown tracking method {method!r}; choose one of: {', '.join(METHODS)}")
+    method = METHODS.resolve(method)
     check_output_path(output, "output")
     if output.suffix.lower() != ".npz":
         raise UserError(f"output must be an .npz path; got {str(output)!r}")
@@ -90,7 +84,7 @@ def track_command(
     opts = _tracker_options(method, max_features, spacing, flow_method)
     reader = VideoReader(video)
     total = reader.frame_count
-    tracker = METHODS[method].tracker(**opts)
+    tracker = METHODS[method].function(**opts)
     count = 0
     for frame in progress_iter(reader, description=f"track ({method})", total=total):
         tracker.update(frame)

@@ -4,8 +4,9 @@ Gradients, block matching, Lucas-Kanade, Horn-Schunck, coarse-to-fine
 pyramids with warping, robust variational flow, error metrics, the Middlebury
 colour code and the forward-backward occlusion check.
 
-`METHODS` maps each method name to its function (``function(image0, image1,
-**options) -> (H, W, 2) flow``); the first entry is the default.
+`METHODS` (a `motion4d._registry.Registry`) maps each method name to its function
+(``function(image0, image1, **options) -> (H, W, 2) flow``); the first entry is the
+default.
 """
 
 from motion4d.flow.block import BLOCK_METRICS, flow_block_matching
@@ -19,7 +20,7 @@ from motion4d.flow.gradients import (
 )
 from motion4d.flow.horn_schunck import flow_horn_schunck
 from motion4d.flow.lucas_kanade import LucasKanadeFlow, flow_lucas_kanade, lucas_kanade
-from motion4d.flow.methods import METHODS, FlowMethod, estimate_flow, register
+from motion4d.flow.methods import METHODS, estimate_flow
 from motion4d.flow.metrics import (
     FlowErrors,
     angular_error,
@@ -37,45 +38,12 @@ from motion4d.flow.variational import (
 )
 from motion4d.flow.warp import resize_flow, warp_image
 
-# --- registry: listing order, the first is the default --------------------
-register(
-    "variational",
-    flow_variational,
-    "robust variational flow, Classic+NL (Sun, Roth & Black 2010/2014), the most accurate",
-)
-register(
-    "fast",
-    flow_fast,
-    "the variational solver with a small budget: half-resolution finest level, few warps",
-)
-register(
-    "horn-schunck",
-    flow_horn_schunck,
-    "Horn-Schunck (1981), quadratic smoothness, coarse to fine with warping",
-)
-register(
-    "lucas-kanade",
-    flow_lucas_kanade,
-    "dense Lucas-Kanade (1981), Gaussian window, coarse to fine with warping",
-)
-register(
-    "block-ssd",
-    flow_block_matching,
-    "exhaustive block matching, SSD cost, sub-pixel parabola fit",
-)
-register(
-    "block-ncc",
-    lambda image0, image1, **options: flow_block_matching(image0, image1, metric="ncc", **options),
-    "exhaustive block matching, normalised cross-correlation cost",
-)
-
 __all__ = [
     "BLOCK_METRICS",
     "FAST_PARAMS",
     "GRADIENT_METHODS",
     "METHODS",
     "FlowErrors",
-    "FlowMethod",
     "LucasKanadeFlow",
     "VariationalFlowParams",
     "angular_error",
@@ -98,7 +66,6 @@ __all__ = [
     "occlusion_mask",
     "outlier_rate",
     "pyramid_sizes",
-    "register",
     "resize_flow",
     "spatiotemporal_gradients",
     "temporal_gradient",

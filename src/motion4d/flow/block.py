@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from motion4d._validate import check_image_pair
+from motion4d._validate import check_choice, check_image_pair
 
 __all__ = ["BLOCK_METRICS", "flow_block_matching"]
 
@@ -104,8 +104,7 @@ def flow_block_matching(
     zero, so flat regions get zero motion rather than an arbitrary one.
     """
     i0, i1 = check_image_pair(image0, image1)
-    if metric not in BLOCK_METRICS:
-        raise ValueError(f"metric must be one of {', '.join(BLOCK_METRICS)}; got {metric!r}")
+    check_choice(metric, BLOCK_METRICS, "metric")
     if block_size < 1 or block_size % 2 == 0:
         raise ValueError(f"block_size must be a positive odd integer; got {block_size}")
     if search_radius < 0:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from motion4d._validate import check_image, check_image_pair
+from motion4d._validate import check_choice, check_image, check_image_pair
 
 __all__ = ["GRADIENT_METHODS", "image_gradients", "spatiotemporal_gradients", "temporal_gradient"]
 
@@ -35,8 +35,7 @@ def _gradients(image: np.ndarray, method: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _check_method(method: str) -> None:
-    if method not in _KERNELS:
-        raise ValueError(f"method must be one of {', '.join(GRADIENT_METHODS)}; got {method!r}")
+    check_choice(method, GRADIENT_METHODS, "gradient method")
 
 
 def image_gradients(image: np.ndarray, *, method: str = "central") -> tuple[np.ndarray, np.ndarray]:

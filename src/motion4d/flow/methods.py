@@ -1,43 +1,62 @@
-"""The registry of dense optical-flow methods (`motion4d.flow.METHODS`)."""
+"""The registry of dense optical-flow methods (`motion4d.flow.METHODS`) and `estimate_flow`.
+
+Each entry's function is called as ``function(image0, image1, **options) -> (H, W, 2)
+flow``; registration order is listing order and the first entry is the default.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["METHODS", "FlowMethod", "estimate_flow", "register"]
+from motion4d._registry import Registry
+from motion4d.flow.block import flow_block_matching
+from motion4d.flow.horn_schunck import flow_horn_schunck
+from motion4d.flow.lucas_kanade import flow_lucas_kanade
+from motion4d.flow.variational import flow_fast, flow_variational
 
+__all__ = ["METHODS", "estimate_flow"]
 
-@dataclass(frozen=True)
-class FlowMethod:
-    """A registered flow method.
-
-    Attributes
-    ----------
-    name : str
-        Registry key, as typed on the CLI (``--method NAME``).
-    function : callable
-        ``function(image0, image1) -> flow`` with keyword-only options.
-    summary : str
-        One line for listings.
-    """
-
-    name: str
-    function: Callable[..., np.ndarray]
-    summary: str
-
-
-METHODS: dict[str, FlowMethod] = {}
+METHODS: Registry[Callable[..., np.ndarray]] = Registry("flow method")
 """Registered methods in listing order; the first one is the default."""
 
 
-def register(name: str, function: Callable[..., np.ndarray], summary: str) -> None:
-    """Add a method to `METHODS` (registration order is listing order)."""
-    if name in METHODS:
-        raise ValueError(f"flow method {name!r} is already registered")
-    METHODS[name] = FlowMethod(name, function, summary)
+def _block_ncc(image0: np.ndarray, image1: np.ndarray, **options: object) -> np.ndarray:
+    """`flow_block_matching` with the normalised cross-correlation cost."""
+    return flow_block_matching(image0, image1, metric="ncc", **options)
+
+
+METHODS.register(
+    "variational",
+    flow_variational,
+    summary="robust variational flow, Classic+NL (Sun, Roth & Black 2010/2014), the most accurate",
+)
+METHODS.register(
+    "fast",
+    flow_fast,
+    summary="the variational solver with a small budget: half-resolution finest level, few warps",
+)
+METHODS.register(
+    "horn-schunck",
+    flow_horn_schunck,
+    summary="Horn-Schunck (1981), quadratic smoothness, coarse to fine with warping",
+)
+METHODS.register(
+    "lucas-kanade",
+    flow_lucas_kanade,
+    summary="dense Lucas-Kanade (1981), Gaussian window, coarse to fine with warping",
+)
+METHODS.register(
+    "block-ssd",
+    flow_block_matching,
+    summary="exhaustive block matching, SSD cost, sub-pixel parabola fit",
+)
+METHODS.register(
+    "block-ncc",
+    _block_ncc,
+    summary="exhaustive block matching, normalised cross-correlation cost",
+)
 
 
 def estimate_flow(
@@ -64,9 +83,4 @@ def estimate_flow(
     ValueError
         If `method` is unknown or the images are invalid.
     """
-    if method is None:
-        method = next(iter(METHODS))
-    if method not in METHODS:
-        known = ", ".join(METHODS)
-        raise ValueError(f"unknown flow method {method!r}; choose one of: {known}")
-    return METHODS[method].function(image0, image1, **options)
+    return METHODS.get(method).function(image0, image1, **options)

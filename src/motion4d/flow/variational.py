@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motion4d._validate import check_image_pair
+from motion4d._validate import check_image_pair, check_int
 from motion4d.flow.median import _median, _occlusion, _weighted_median
 from motion4d.flow.pyramid import build_pyramid, pyramid_sizes
 from motion4d.flow.structure_texture import _decompose, _rescale
@@ -140,9 +140,7 @@ class VariationalFlowParams:
             "finest_level": 0,
         }
         for name, low in counts.items():
-            val = getattr(self, name)
-            if not isinstance(val, int | np.integer) or isinstance(val, bool) or val < low:
-                raise ValueError(f"{name} must be an integer >= {low}; got {val!r}")
+            object.__setattr__(self, name, check_int(getattr(self, name), name, minimum=low))
         if not 0.0 < self.penalty_exponent <= 1.0:
             raise ValueError(f"penalty_exponent must be in (0, 1]; got {self.penalty_exponent!r}")
         for name in ("pyramid_scale", "gnc_pyramid_scale"):

@@ -37,6 +37,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from motion4d._registry import Registry
 from motion4d._validate import check_points
 
 __all__ = [
@@ -917,16 +918,19 @@ class HomographyModel(MotionModel):
             return FailedEstimation(f"degenerate data: {err}")
 
 
-#: Registry of the 2D motion models by name (used by the CLI and benchmarks).
-MODELS: dict[str, type[MotionModel]] = {
-    cls.name: cls
-    for cls in (TranslationModel, EuclideanModel, SimilarityModel, AffineModel, HomographyModel)
-}
+MODELS: Registry[type[MotionModel]] = Registry("motion model")
+"""The 2D motion models by name, fewest degrees of freedom first (CLI and benchmarks)."""
+for _cls in (TranslationModel, EuclideanModel, SimilarityModel, AffineModel, HomographyModel):
+    MODELS.register(_cls.name, _cls, summary=(_cls.__doc__ or "").strip().splitlines()[0])
+del _cls
 
 
 def get_model(name: str) -> type[MotionModel]:
-    """Return the motion model class registered under `name` (see `MODELS`)."""
-    try:
-        return MODELS[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"model must be one of {', '.join(MODELS)}; got {name!r}") from None
+    """Return the motion model class registered under `name` (see `MODELS`).
+
+    Raises
+    ------
+    ValueError
+        If `name` is not a registered model (the `Registry` message).
+    """
+    return MODELS.get(name).function

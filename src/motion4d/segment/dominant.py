@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from motion4d._validate import check_flow, check_image_pair, check_positive
+from motion4d._validate import check_choice, check_flow, check_image_pair, check_positive
 from motion4d.segment.motion_layers import assign_to_motions, motion_residuals
 
 __all__ = [
@@ -198,8 +198,7 @@ def dominant_motions(
     """
     from motion4d.geometry import get_model, sequential_ransac
 
-    if model not in DOMINANT_MODELS:
-        raise ValueError(f"model must be one of {DOMINANT_MODELS}; got {model!r}")
+    check_choice(model, DOMINANT_MODELS, "model")
     threshold = check_positive(threshold, "threshold")
     if num_motions is not None and int(num_motions) < 1:
         raise ValueError(f"num_motions must be >= 1; got {num_motions!r}")

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from motion4d._validate import check_flow, check_positive
+from motion4d._validate import check_choice, check_flow, check_positive
 
 __all__ = [
     "LAYER_MODELS",
@@ -414,8 +414,7 @@ def motion_layers(
     """
     f = check_flow(flow)
     h, w = f.shape[:2]
-    if model not in LAYER_MODELS:
-        raise ValueError(f"model must be one of {LAYER_MODELS}; got {model!r}")
+    check_choice(model, LAYER_MODELS, "layer model")
     threshold = check_positive(threshold, "threshold")
     check_positive(patch_size, "patch_size")
     params, rms, _ = fit_patch_affines(f, patch_size=patch_size)

@@ -67,14 +67,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from motion4d._validate import check_flow, check_image
+from motion4d._registry import Registry
+from motion4d._validate import check_flow, check_image, check_int
 from motion4d.io.image import fit_size, resize_images
 from motion4d.segment import temporal
 from motion4d.segment.motion_layers import motion_layers, motion_residuals
 
 __all__ = [
     "VIDEO_METHODS",
-    "VideoMethod",
     "VideoSegmentation",
     "backward_flow_from_forward",
     "estimate_video_flows",
@@ -112,29 +112,6 @@ class VideoSegmentation:
     def num_layers(self) -> int:
         """Number of distinct layers in the labels."""
         return len(np.unique(self.labels[self.labels >= 0]))
-
-
-@dataclass(frozen=True)
-class VideoMethod:
-    """A registered dense video segmentation method.
-
-    Attributes
-    ----------
-    name : str
-    function : callable
-        ``function(frames, flows, motion, *, num_layers, rng, **options) -> labels``
-        with frames (T, H, W, 3) float32, flows (T-1, H, W, 2), motion (T, H, W, 2)
-        (forward flow, and for the last frame the negated backward flow), and
-        labels (T, H, W) int with arbitrary ids.
-    summary : str
-    needs_flow : bool
-        Whether `segment_video` must estimate dense flow for it.
-    """
-
-    name: str
-    function: Callable[..., np.ndarray]
-    summary: str
-    needs_flow: bool = True
 
 
 def backward_flow_from_forward(flow: np.ndarray) -> np.ndarray:
@@ -458,8 +435,7 @@ def _method_graphcut(
     within `band` pixels of a boundary; ``band=None`` relabels every pixel at
     full resolution in every pass.
     """
-    if int(background_layers) != background_layers or background_layers < 1:
-        raise ValueError(f"background_layers must be an integer >= 1; got {background_layers!r}")
+    background_layers = check_int(background_layers, "background_layers", minimum=1)
     # counting and merging layers needs the motions of regions, not every pixel:
     # both run on a grid of about 320 pixels along the longer side (flow
     # vectors keep their pixel units, so residual thresholds are unchanged)
@@ -762,12 +738,19 @@ def _method_naive(
     return out
 
 
-VIDEO_METHODS: dict[str, VideoMethod] = {}
-"""Registered dense video segmentation methods in listing order; the first is the default."""
+VIDEO_METHODS: Registry[Callable[..., np.ndarray]] = Registry("video segmentation method")
+"""Registered dense video segmentation methods in listing order; the first is the default.
+
+Each function is called as ``function(frames, flows, motion, *, num_layers, rng, **options)
+-> labels`` with frames (T, H, W, 3) float32, flows (T-1, H, W, 2), motion (T, H, W, 2)
+(forward flow, and for the last frame the negated backward flow), and labels (T, H, W) int
+with arbitrary ids. ``meta["needs_flow"]`` says whether `segment_video` must estimate dense
+flow for it.
+"""
 
 
 def _register(name: str, function: Callable, summary: str, needs_flow: bool = True) -> None:
-    VIDEO_METHODS[name] = VideoMethod(name, function, summary, needs_flow)
+    VIDEO_METHODS.register(name, function, summary=summary, needs_flow=needs_flow)
 
 
 _register(
@@ -1012,21 +995,14 @@ def segment_video(
         of the wrong shape, or `num_layers` below 1 or above what the frame holds.
     """
     start = time.perf_counter()
-    name = method if method is not None else next(iter(VIDEO_METHODS))
-    if name not in VIDEO_METHODS:
-        raise ValueError(f"unknown method {name!r}; choose one of: {', '.join(VIDEO_METHODS)}")
-    spec = VIDEO_METHODS[name]
+    spec = VIDEO_METHODS.get(method)
+    name = spec.name
     video = _check_frames(frames)
     nt, h, w = video.shape[:3]
     hs, ws = fit_size(h, w, max_side)
     if num_layers is not None:
-        most = max(1, (hs * ws) // 144)
-        if int(num_layers) != num_layers or not 1 <= int(num_layers) <= most:
-            raise ValueError(
-                f"num_layers must be an integer between 1 and {most} for {w}x{h} frames "
-                f"(one layer per 12x12 pixels at most); got {num_layers!r}"
-            )
-        num_layers = int(num_layers)
+        # at most one layer per 12 x 12 pixels of the working frame
+        num_layers = check_int(num_layers, "num_layers", minimum=1, maximum=max(1, hs * ws // 144))
     if flows is not None:
         fl = np.asarray(flows)
         if fl.shape != (nt - 1, h, w, 2):
@@ -1035,7 +1011,7 @@ def segment_video(
     work = resize_images(video, (hs, ws))
     if flows is not None:
         fl = resize_images(np.nan_to_num(fl), (hs, ws)) * np.array([ws / w, hs / h], np.float32)
-    elif spec.needs_flow:
+    elif spec.meta["needs_flow"]:
         fl = estimate_video_flows(
             work, method=flow_method, max_side=flow_max_side, progress=progress
         )

@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from motion4d._validate import check_choice, check_int
 from motion4d.geometry.camera import intrinsics_from_fov, look_at, project
 from motion4d.geometry.rotations import axis_angle_to_matrix
 from motion4d.types import Camera
@@ -189,8 +190,7 @@ def _deforming_objects(offset: np.ndarray) -> list[Primitive]:
 
 def scene_objects(name: str) -> list[Primitive]:
     """Primitives of the named scene (see `SCENES`), background included."""
-    if name not in SCENES:
-        raise ValueError(f"scene must be one of {sorted(SCENES)}; got {name!r}")
+    check_choice(name, sorted(SCENES), "scene")
     z = np.zeros(3)
     groups = {
         "static": lambda: _static_objects(z),
@@ -486,8 +486,7 @@ def make_dynamic_scene(
         ("samples", samples, 1),
         ("num_track_points", num_track_points, 0),
     ):
-        if int(val) != val or val < lo:
-            raise ValueError(f"{arg} must be an integer >= {lo}; got {val!r}")
+        check_int(val, arg, minimum=lo)
     motion = camera_motion or ("orbit" if views == 1 else "static")
     if motion not in ("static", "orbit"):
         raise ValueError(f"camera_motion must be 'static' or 'orbit'; got {camera_motion!r}")

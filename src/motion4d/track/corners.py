@@ -25,7 +25,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from motion4d._validate import check_image, check_positive
+from motion4d._validate import check_choice, check_image, check_int, check_positive
 
 __all__ = [
     "CORNER_METHODS",
@@ -158,9 +158,7 @@ def non_max_suppression(
     resp = np.asarray(response, dtype=np.float32)
     if resp.ndim != 2:
         raise ValueError(f"response must have shape (H, W); got {resp.shape}")
-    if int(radius) != radius or radius < 0:
-        raise ValueError(f"radius must be an integer >= 0; got {radius!r}")
-    r = int(radius)
+    r = check_int(radius, "radius", minimum=0)
     dil = cv2.dilate(resp, np.ones((2 * r + 1, 2 * r + 1), np.uint8)) if r else resp
     thr = 0.0 if threshold is None else float(threshold)
     ys, xs = np.nonzero((resp >= dil) & (resp > thr))
@@ -343,10 +341,8 @@ def detect_corners(
     4
     """
     img = check_image(image, "image", gray=True)
-    if method not in CORNER_METHODS:
-        raise ValueError(f"method must be one of {CORNER_METHODS}; got {method!r}")
-    if int(max_corners) != max_corners or max_corners < 0:
-        raise ValueError(f"max_corners must be an integer >= 0; got {max_corners!r}")
+    check_choice(method, CORNER_METHODS, "corner method")
+    max_corners = check_int(max_corners, "max_corners", minimum=0)
     if not 0.0 < float(quality_level) < 1.0:
         raise ValueError(f"quality_level must be in (0, 1); got {quality_level!r}")
     check_positive(min_distance, "min_distance", allow_zero=True)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motion4d._validate import check_image, check_positive
+from motion4d._validate import check_choice, check_image, check_int, check_positive
 from motion4d.track._common import check_frame, feed_frames
 from motion4d.types import Tracks
 
@@ -136,10 +136,8 @@ def detect_features(
     import cv2
 
     img = check_image(image, "image", gray=True, min_size=8)
-    if method not in DESCRIPTOR_METHODS:
-        raise ValueError(f"method must be one of {DESCRIPTOR_METHODS}; got {method!r}")
-    if int(max_features) != max_features or max_features < 1:
-        raise ValueError(f"max_features must be an integer >= 1; got {max_features!r}")
+    check_choice(method, DESCRIPTOR_METHODS, "descriptor method")
+    max_features = check_int(max_features, "max_features", minimum=1)
     u8 = _to_u8(img)
     if method == "sift":
         kps, desc = cv2.SIFT_create(nfeatures=int(max_features)).detectAndCompute(u8, None)
@@ -289,8 +287,7 @@ def match_features(
     MatchResult
         Falsy with a message when there are too few matches or RANSAC finds no model.
     """
-    if model not in VERIFY_MODELS:
-        raise ValueError(f"model must be one of {VERIFY_MODELS}; got {model!r}")
+    check_choice(model, VERIFY_MODELS, "verification model")
     check_positive(threshold, "threshold")
     f0 = detect_features(image0, method=method, max_features=max_features)
     f1 = detect_features(image1, method=method, max_features=max_features)
@@ -356,8 +353,7 @@ class DescriptorTracker:
         max_models: int = 5,
         rng: int | np.random.Generator | None = 0,
     ) -> None:
-        if method not in DESCRIPTOR_METHODS:
-            raise ValueError(f"method must be one of {DESCRIPTOR_METHODS}; got {method!r}")
+        check_choice(method, DESCRIPTOR_METHODS, "descriptor method")
         check_positive(threshold, "threshold")
         self.method = method
         self.max_features = int(max_features)

@@ -51,7 +51,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from motion4d._validate import check_flow
+from motion4d._validate import check_flow, check_int
 from motion4d.track._common import check_frame, feed_frames
 from motion4d.types import Tracks
 
@@ -112,9 +112,7 @@ class ParticleParams:
 
     def __post_init__(self) -> None:
         for name in ("spacing", "history"):
-            v = getattr(self, name)
-            if int(v) != v or v < 1:
-                raise ValueError(f"{name} must be an integer >= 1; got {v!r}")
+            check_int(getattr(self, name), name, minimum=1)
         if int(self.refine_window) != self.refine_window or (
             self.refine_window and (self.refine_window < 3 or self.refine_window % 2 == 0)
         ):
@@ -123,10 +121,7 @@ class ParticleParams:
             )
         if not self.refine_max_shift > 0:
             raise ValueError(f"refine_max_shift must be > 0; got {self.refine_max_shift!r}")
-        if int(self.num_smooth_iter) != self.num_smooth_iter or self.num_smooth_iter < 0:
-            raise ValueError(
-                f"num_smooth_iter must be an integer >= 0; got {self.num_smooth_iter!r}"
-            )
+        check_int(self.num_smooth_iter, "num_smooth_iter", minimum=0)
         for name in ("min_texture", "fb_alpha1", "fb_alpha2", "smoothness", "max_distortion"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -136,10 +131,7 @@ class ParticleParams:
         if self.flow_method is not None:
             from motion4d.flow import METHODS
 
-            if self.flow_method not in METHODS:
-                raise ValueError(
-                    f"unknown flow method {self.flow_method!r}; choose one of: {', '.join(METHODS)}"
-                )
+            METHODS.resolve(self.flow_method)
 
 
 def _bilinear(field: np.ndarray, pts: np.ndarray) -> np.ndarray:
