@@ -142,7 +142,7 @@ def davis_sequences(data: Path, max_frames: int | None) -> dict[str, tuple]:
 
 def video_flows(frames, flow_method):
     """Flow between consecutive frames, computed once and shared by the methods."""
-    from motion4d.segment.video import estimate_video_flows
+    from motion4d.flow import estimate_video_flows
 
     start = time.perf_counter()
     video = np.stack([f if f.ndim == 3 else np.repeat(f[..., None], 3, 2) for f in frames])

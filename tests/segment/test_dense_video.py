@@ -3,14 +3,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from motion4d.flow import backward_flow_from_forward
 from motion4d.segment.mask_metrics import evaluate_masks, foreground_mask, iou
-from motion4d.segment.video import (
-    VIDEO_METHODS,
-    _merge_similar_layers,
-    _near_boundaries,
-    backward_flow_from_forward,
-    segment_video,
-)
+from motion4d.segment.video import VIDEO_METHODS, segment_video
 from motion4d.synth import Layer, make_layered_sequence
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "segmentation"
@@ -43,30 +38,6 @@ def test_graph_cut_beats_its_initialisation(seq):
         evaluate_masks(seq.masks, gc.labels).mean_iou
         > evaluate_masks(seq.masks, layers.labels).mean_iou
     )
-
-
-def test_merge_joins_pieces_of_one_motion_only():
-    h, w = 60, 80
-    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
-    flow = np.stack([1.0 + 0.02 * xs, -0.5 + 0.01 * ys], axis=-1)  # one affine motion
-    flow[20:40, 30:60] = (3.0, 1.0)  # a second motion
-    labels = np.where(xs < 25, 0, np.where(ys < 30, 1, 2)).astype(np.int32)
-    labels[20:40, 30:60] = 3
-    video = np.stack([labels, labels])
-    merged = _merge_similar_layers(video, np.stack([flow, flow]))
-    # pieces 0, 1, 2 of the affine field become one layer; the other motion stays apart
-    assert len(np.unique(merged[0][labels != 3])) == 1
-    assert np.all(merged[0][labels == 3] == merged[0][20, 30])
-    assert merged[0][20, 30] != merged[0][0, 0]
-
-
-def test_band_around_label_boundaries():
-    labels = np.zeros((20, 30), np.int32)
-    labels[:, 15:] = 1
-    band = _near_boundaries(labels, 3)
-    cols = np.flatnonzero(band.any(axis=0))
-    assert cols.min() == 11 and cols.max() == 18 and band.all(axis=0)[cols].all()
-    assert not _near_boundaries(np.zeros((5, 5), np.int32), 3).any()
 
 
 def test_multilevel_passes_on_large_frames():

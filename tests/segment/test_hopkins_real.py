@@ -4,12 +4,8 @@ import numpy as np
 import pytest
 
 from motion4d.io.hopkins import find_trajectory_files, read_hopkins
-from motion4d.segment import (
-    eigengap_num_clusters,
-    misclassification_error,
-    segment_tracks,
-    spectral_clustering,
-)
+from motion4d.segment import misclassification_error, segment_tracks, spectral_clustering
+from motion4d.segment.subspace import eigengap_num_clusters
 
 SEQUENCES = ["three-cars_g12", "arm", "three-cars"]
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from motion4d.segment import misclassification_error, segment_ssc, ssc_affinity, ssc_coefficients
-from motion4d.segment.ssc import _threshold_columns
+from motion4d.segment import misclassification_error, segment_ssc
+from motion4d.segment.ssc import _threshold_columns, ssc_affinity, ssc_coefficients
 from motion4d.synth.trajectories import make_multibody_trajectories
 
 

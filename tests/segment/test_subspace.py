@@ -5,15 +5,13 @@ from motion4d.segment import (
     METHODS,
     SegmentationResult,
     SubspaceSegmenter,
-    complete_low_rank,
-    eigengap_num_clusters,
     estimate_num_motions,
     misclassification_error,
-    ncut_value,
     segment_rsim,
     segment_tracks,
     spectral_clustering,
 )
+from motion4d.segment.subspace import complete_low_rank, eigengap_num_clusters, ncut_value
 from motion4d.synth.trajectories import make_multibody_trajectories
 from motion4d.types import Tracks
 

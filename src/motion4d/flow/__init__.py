@@ -36,6 +36,7 @@ from motion4d.flow.variational import (
     flow_fast,
     flow_variational,
 )
+from motion4d.flow.video_flows import backward_flow_from_forward, estimate_video_flows
 from motion4d.flow.warp import resize_flow, warp_image
 
 __all__ = [
@@ -47,12 +48,14 @@ __all__ = [
     "LucasKanadeFlow",
     "VariationalFlowParams",
     "angular_error",
+    "backward_flow_from_forward",
     "build_pyramid",
     "coarse_to_fine",
     "color_wheel",
     "endpoint_error",
     "endpoint_error_map",
     "estimate_flow",
+    "estimate_video_flows",
     "evaluate_flow",
     "flow_block_matching",
     "flow_fast",

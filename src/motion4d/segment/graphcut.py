@@ -224,6 +224,10 @@ def _expansion_move(
     import maxflow
 
     n = labels.size
+    if n == 0:
+        # nothing to relabel (an empty band: a frame without label boundaries); PyMaxflow
+        # refuses a graph without nodes ("Iteration of zero-sized operands")
+        return labels.copy()
     cur = cost[labels, np.arange(n)]
     new = cost[alpha]
     # x_p = 1 (sink side) means p takes alpha. Unary: E_p(0) = D_p(f_p), E_p(1) = D_p(alpha).

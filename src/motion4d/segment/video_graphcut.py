@@ -1,0 +1,395 @@
+"""The default dense video segmentation (``graphcut``): k-means layers, merged, grouped, MRF.
+
+The pipeline of `graphcut_labels`, one step per function (each is tested on its own):
+
+1. `kmeans_video_layers`: k-means of each frame's flow into more layers than asked, ids
+   kept along the flow (`match_clusters`), the background (`background_label`) as 0;
+2. `merge_similar_layers` / `apply_merges`: layers that one motion describes merge (Wang &
+   Adelson [1]_), found on a coarse grid and carried to full resolution;
+3. `group_layers`: the most object-like layers are the objects (`select_objects`), the
+   others, camera-induced layers of the background, group 0;
+4. `grabcut_pass` (repeated, GrabCut [3]_): a motion cost per group (`layer_motion_cost`:
+   its best layer's Gaussian likelihood), a colour GMM per group, the labels propagated
+   from the previous frame, contrast-sensitive Potts smoothness, solved by alpha-expansion
+   [2]_, on multilevel bands (`near_boundaries`, Lombaert et al. [4]_).
+
+References
+----------
+.. [1] J. Y. A. Wang, E. H. Adelson, "Representing moving images with layers",
+   IEEE Transactions on Image Processing 3(5), 1994.
+.. [2] Y. Boykov, O. Veksler, R. Zabih, "Fast approximate energy minimization
+   via graph cuts", IEEE TPAMI 23(11), 2001.
+.. [3] C. Rother, V. Kolmogorov, A. Blake, "GrabCut: interactive foreground
+   extraction using iterated graph cuts", SIGGRAPH 2004.
+.. [4] H. Lombaert, Y. Sun, L. Grady, C. Xu, "A multilevel banded graph cuts method for
+   fast image segmentation", ICCV 2005.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from motion4d._validate import check_int
+from motion4d.io.image import resize_images
+from motion4d.segment import temporal
+from motion4d.segment.layer_naming import background_label, name_layers, select_objects
+from motion4d.segment.motion_layers import (
+    fit_affine_flow,
+    fit_homography_flow,
+    motion_layers,
+    motion_residuals,
+    predicted_flow,
+)
+
+__all__ = [
+    "apply_merges",
+    "grabcut_pass",
+    "graphcut_labels",
+    "group_layers",
+    "kmeans_video_layers",
+    "layer_motion_cost",
+    "match_clusters",
+    "merge_similar_layers",
+    "near_boundaries",
+]
+
+
+def graphcut_labels(
+    frames: np.ndarray,
+    flows: np.ndarray,
+    motion: np.ndarray,
+    *,
+    num_layers: int | None,
+    rng: np.random.Generator,
+    background_layers: int = 3,
+    smoothness: float = 50.0,
+    color_weight: float = 1.0,
+    temporal_weight: float = 1.0,
+    num_iter: int = 3,
+    tol: float = 1e-3,
+    min_sigma: float = 0.25,
+    max_cost: float = 10.0,
+    refine: bool = True,
+    max_cycles: int = 1,
+    band: int | None = 32,
+) -> np.ndarray:
+    """Motion + appearance Potts MRF (GrabCut-style) from k-means layers.
+
+    The flow of each frame is clustered into ``K - 1 + background_layers``
+    layers (k-means, identities kept along the flow); `select_objects` names the
+    ``K - 1`` most object-like of them the objects and the others, the
+    camera-induced layers of a scene that one homography does not describe
+    (parallax between near and far surfaces, reflections), the background. The
+    MRF then labels pixels with the K groups: a group's motion cost is the
+    lowest of its layers' costs (a homography per background layer, an affine
+    motion per object), plus a colour GMM per group over the video and the
+    labels propagated from the previous frame, with GrabCut's contrast-sensitive
+    Potts weights, by alpha-expansion.
+
+    Layers that one motion describes are merged first (`merge_similar_layers`),
+    so the extra clusters split nothing that moves as one. The MRF runs
+    GrabCut iterations (colour models re-fitted to the previous labels) until
+    fewer than a fraction `tol` of the pixels change label, at most `num_iter`,
+    as multilevel banded graph cuts (Lombaert et al., ICCV 2005): on
+    frames longer than 480 pixels the first pass runs on the grid of about 320
+    pixels, and each later pass at full resolution relabels only the pixels
+    within `band` pixels of a boundary; ``band=None`` relabels every pixel at
+    full resolution in every pass.
+    """
+    background_layers = check_int(background_layers, "background_layers", minimum=1)
+    # counting and merging layers needs the motions of regions, not every pixel:
+    # both run on a grid of about 320 pixels along the longer side (flow
+    # vectors keep their pixel units, so residual thresholds are unchanged)
+    stride = max(1, round(max(motion.shape[1:3]) / 320))
+    coarse = motion[:, ::stride, ::stride]
+    if num_layers is None:
+        found = motion_layers(coarse[len(motion) // 2], rng=rng)
+        k = max(2, len(found.motions)) if found else 2
+    else:
+        k = num_layers
+    num_sub = k - 1 + int(background_layers)
+    sub = kmeans_video_layers(motion, num_sub, rng)
+    merged = merge_similar_layers(sub[:, ::stride, ::stride], coarse)
+    sub = apply_merges(sub, sub[:, ::stride, ::stride], merged)
+    group = group_layers(sub, motion, k)
+    seg = np.where(sub >= 0, group[np.maximum(sub, 0)], -1)
+    if not refine or k < 2:
+        return seg
+    k = int(group.max()) + 1
+    passes = {
+        "group": group,
+        "num_groups": k,
+        "rng": rng,
+        "smoothness": smoothness,
+        "color_weight": color_weight,
+        "temporal_weight": temporal_weight,
+        "min_sigma": min_sigma,
+        "max_cost": max_cost,
+        "max_cycles": max_cycles,
+    }
+    num_iter = int(num_iter)
+    if num_iter > 0 and stride > 1 and band is not None:
+        # multilevel banded graph cuts: the first pass on the coarse grid, the
+        # others at full resolution near the boundaries it found
+        h, w = frames.shape[1:3]
+        cseg, csub = grabcut_pass(
+            resize_images(frames, coarse.shape[1:3]),
+            coarse,
+            coarse[:-1] / stride,
+            seg[:, ::stride, ::stride],
+            sub[:, ::stride, ::stride],
+            band=None,
+            **passes,
+        )
+        seg = resize_images(cseg, (h, w), nearest=True)
+        sub = resize_images(csub, (h, w), nearest=True)
+        num_iter -= 1
+        first_band, done = band, 1
+    else:
+        first_band, done = None, 0
+    for it in range(num_iter):
+        prev = seg
+        seg, sub = grabcut_pass(
+            frames, motion, flows, seg, sub, band=band if it > 0 else first_band, **passes
+        )
+        if done + it > 0 and (seg != prev).mean() < tol:
+            break  # converged: GrabCut iterates until the labels settle
+    return seg
+
+
+def grabcut_pass(
+    frames: np.ndarray,
+    motion: np.ndarray,
+    flows: np.ndarray,
+    seg: np.ndarray,
+    sub: np.ndarray,
+    *,
+    group: np.ndarray,
+    num_groups: int,
+    band: int | None,
+    rng: np.random.Generator,
+    smoothness: float,
+    color_weight: float,
+    temporal_weight: float,
+    min_sigma: float,
+    max_cost: float,
+    max_cycles: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One GrabCut iteration of `graphcut_labels` over the video: groups and layers.
+
+    The colour GMMs are fitted to `seg`; every frame is then relabelled by
+    alpha-expansion (only within `band` pixels of the boundaries of `seg` when
+    `band` is given), and each pixel moves to the best layer of its new group.
+    """
+    from motion4d.segment.graphcut import (
+        alpha_expansion,
+        gmm_color_cost,
+        grabcut_weights,
+        temporal_data_cost,
+    )
+
+    k = num_groups
+    homography = group == 0
+    color = gmm_color_cost(frames, seg, k, rng=rng) if color_weight > 0 else None
+    out = np.empty_like(seg)
+    sub = sub.copy()
+    for t in range(len(frames)):
+        layer_cost = layer_motion_cost(
+            motion[t], sub[t], homography, min_sigma=min_sigma, max_cost=max_cost
+        )
+        cost = np.stack([layer_cost[group == g].min(axis=0) for g in range(k)])
+        if color is not None:
+            cost = cost + color_weight * color[:, t]
+        if t > 0 and temporal_weight > 0:
+            prop = temporal.propagate_labels(out[t - 1], flows[t - 1])
+            cost = cost + temporal_weight * temporal_data_cost(prop, k)
+        init = np.where(seg[t] >= 0, seg[t], np.argmin(cost, axis=0))
+        res = alpha_expansion(
+            cost,
+            grabcut_weights(frames[t]),
+            smoothness=smoothness,
+            labels=init,
+            max_cycles=max_cycles,
+            free=None if band is None else near_boundaries(init, band),
+        )
+        out[t] = res.labels
+        # each pixel moves to the cheapest layer of its new group
+        masked = np.where(group[:, None, None] == out[t][None], layer_cost, np.inf)
+        sub[t] = np.argmin(masked, axis=0)
+    return out, sub
+
+
+def kmeans_video_layers(
+    motion: np.ndarray, num_labels: int, rng: np.random.Generator
+) -> np.ndarray:
+    """K-means of each frame's flow, ids kept over time, the background as label 0."""
+    from motion4d.segment.flow_cluster import kmeans_flow
+
+    nt, h, w = motion.shape[:3]
+    out = np.full((nt, h, w), -1, np.int32)
+    for t in range(nt):
+        lab = kmeans_flow(motion[t], num_labels, rng=rng)
+        if t == 0:
+            bg = max(background_label(lab), 0)
+            lut = np.arange(num_labels)
+            lut[[0, bg]] = lut[[bg, 0]]
+            lab = np.where(lab >= 0, lut[np.maximum(lab, 0)], -1)
+        else:
+            ref = temporal.propagate_labels(out[t - 1], motion[t - 1])
+            lab = match_clusters(lab, ref, num_labels)
+        out[t] = lab
+    return out
+
+
+def match_clusters(labels: np.ndarray, reference: np.ndarray, num_labels: int) -> np.ndarray:
+    """Permute cluster ids 0..K-1 of `labels` to agree most with `reference` (Hungarian)."""
+    from scipy.optimize import linear_sum_assignment
+
+    ok = (labels >= 0) & (reference >= 0)
+    overlap = np.zeros((num_labels, num_labels))
+    np.add.at(overlap, (labels[ok], reference[ok]), 1.0)
+    rows, cols = linear_sum_assignment(-overlap)
+    lut = np.arange(num_labels)
+    lut[rows] = cols
+    return np.where(labels >= 0, lut[np.maximum(labels, 0)], -1).astype(np.int32)
+
+
+def merge_similar_layers(
+    layers: np.ndarray,
+    motion: np.ndarray,
+    *,
+    noise_factor: float = 2.0,
+    min_distance: float = 0.5,
+    num_frames: int = 8,
+) -> np.ndarray:
+    """Merge layers whose motions predict the same flow (Wang & Adelson's merging).
+
+    A homography is fitted to each layer on up to `num_frames` frames spread
+    over the video. Two layers move as one when, on the pixels of both, the
+    flows their two motions predict differ (median distance over the pixels,
+    then over the frames) by less than ``max(min_distance, noise_factor * r)``
+    pixels, r being the larger of the two layers' median fitting residuals: a
+    difference their own fitting noise explains. The closest pair merges first
+    and the test repeats until no pair passes, so over-clustering the flow
+    splits nothing that moves as one.
+    """
+    nt, h, w = motion.shape[:3]
+    frames = np.unique(np.linspace(0, nt - 1, min(nt, num_frames)).round().astype(int))
+    out = layers.copy()
+    while True:
+        ids = [int(i) for i in np.unique(out[out >= 0])]
+        fits = {}
+        for i in ids:
+            for t in frames:
+                mask = out[t] == i
+                model = fit_homography_flow(motion[t], mask) if mask.sum() >= 50 else None
+                if model is not None:
+                    pred = predicted_flow(model, h, w)
+                    r = np.linalg.norm(pred - motion[t], axis=-1)[mask]
+                    fits[i, t] = (pred, float(np.nanmedian(r)))
+        best, best_margin = None, 0.0
+        for a, i in enumerate(ids):
+            for j in ids[a + 1 :]:
+                dists, noise = [], []
+                for t in frames:
+                    if (i, t) not in fits or (j, t) not in fits:
+                        continue
+                    union = (out[t] == i) | (out[t] == j)
+                    d = np.linalg.norm(fits[i, t][0] - fits[j, t][0], axis=-1)[union]
+                    dists.append(float(np.nanmedian(d)))
+                    noise.append(max(fits[i, t][1], fits[j, t][1]))
+                if not dists:
+                    continue
+                limit = max(min_distance, noise_factor * float(np.median(noise)))
+                margin = float(np.median(dists)) / limit
+                if margin < 1.0 and (best is None or margin < best_margin):
+                    best, best_margin = (i, j), margin
+        if best is None:
+            return out
+        out[out == best[1]] = best[0]
+
+
+def apply_merges(layers: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Carry the merges found on a subsampled copy (`before` -> `after`) to `layers`.
+
+    The merged ids are renumbered 0, 1, ... in their order (0 stays first).
+    """
+    lut = np.arange(int(layers.max()) + 1)
+    sel = before >= 0
+    lut[before[sel]] = after[sel]
+    _, lut = np.unique(lut, return_inverse=True)
+    return np.where(layers >= 0, lut[np.maximum(layers, 0)], -1).astype(np.int32)
+
+
+def group_layers(layers: np.ndarray, motion: np.ndarray, num_groups: int) -> np.ndarray:
+    """Look-up table layer id -> group: 0 the background, 1.. the kept objects.
+
+    `select_objects` keeps the ``num_groups - 1`` most object-like layers; the
+    others, camera-induced layers of the background, all map to group 0.
+    """
+    num = int(layers.max()) + 1
+    if num <= 0:
+        return np.zeros(1, np.int32)
+    kept = select_objects(name_layers(layers), motion, num_groups)
+    sel = layers >= 0
+    pairs = np.zeros((num, int(kept.max()) + 1), np.int64)
+    np.add.at(pairs, (layers[sel], kept[sel]), 1)
+    target = pairs.argmax(axis=1)
+    objects = [g for g in np.unique(target) if g != 0]
+    remap = {0: 0, **{int(g): n + 1 for n, g in enumerate(objects)}}
+    return np.array([remap[int(g)] for g in target], np.int32)
+
+
+def layer_motion_cost(
+    flow: np.ndarray,
+    labels: np.ndarray,
+    homography: np.ndarray,
+    *,
+    min_sigma: float,
+    max_cost: float,
+) -> np.ndarray:
+    """Gaussian negative log-likelihood (nats) of the flow under each layer's motion.
+
+    Background layers (``homography[k]``) get a homography, the camera motion of
+    a planar or distant surface; the others an affine motion (Wang & Adelson).
+    Each layer's per-axis noise variance is estimated robustly from its own
+    residuals: for an isotropic 2-D Gaussian ``r^2 / s^2`` is chi-square with 2
+    degrees of freedom, whose median is 2 ln 2, so ``s^2 = median(r^2) / (2 ln 2)``
+    (floored at `min_sigma`^2, the flow's precision). A layer that fits loosely
+    (parallax, a non-rigid object) thus gets a wider likelihood instead of a
+    hard truncation; the cost is clipped at `max_cost`.
+    """
+    h, w = labels.shape
+    num_labels = len(homography)
+    out = np.full((num_labels, h, w), max_cost, np.float64)
+    for k in range(num_labels):
+        mask = labels == k
+        if mask.sum() < 50:
+            continue
+        fit = fit_homography_flow if homography[k] else fit_affine_flow
+        model = fit(flow, mask)
+        if model is None:
+            continue
+        r2 = motion_residuals(flow, model[None])[0] ** 2
+        sel = mask & np.isfinite(r2)
+        if not sel.any():
+            continue
+        s2 = max(float(np.median(r2[sel])) / (2.0 * np.log(2.0)), min_sigma**2)
+        nll = r2 / (2.0 * s2) + np.log(2.0 * np.pi * s2)
+        out[k] = np.minimum(np.where(np.isfinite(nll), nll, max_cost), max_cost)
+    # truncation before the shift: a pixel no layer explains (an outlier of every
+    # motion) costs the same under all of them, and colour and smoothness decide
+    return out - out.min(axis=0, keepdims=True)
+
+
+def near_boundaries(labels: np.ndarray, radius: int) -> np.ndarray:
+    """Pixels within `radius` pixels of a boundary between two labels."""
+    edge = np.zeros(labels.shape, bool)
+    edge[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+    edge[:, :-1] |= labels[:, 1:] != labels[:, :-1]
+    edge[1:] |= labels[1:] != labels[:-1]
+    edge[:-1] |= labels[1:] != labels[:-1]
+    if not edge.any():
+        return edge
+    return ndimage.distance_transform_edt(~edge) <= radius

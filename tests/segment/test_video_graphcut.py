@@ -1,0 +1,155 @@
+"""One test per step of the default dense pipeline (`motion4d.segment.video_graphcut`)."""
+
+import numpy as np
+import pytest
+
+from motion4d.segment.graphcut import alpha_expansion, grabcut_weights
+from motion4d.segment.video_graphcut import (
+    apply_merges,
+    grabcut_pass,
+    graphcut_labels,
+    group_layers,
+    kmeans_video_layers,
+    layer_motion_cost,
+    match_clusters,
+    merge_similar_layers,
+    near_boundaries,
+)
+from motion4d.synth import make_layered_sequence
+
+
+def _two_motions(h=40, w=50, t=2):
+    """Background translating left, a square translating right-down."""
+    flow = np.zeros((t, h, w, 2), np.float32)
+    flow[..., 0] = -2.0
+    flow[:, 10:25, 15:35] = (3.0, 1.0)
+    truth = np.zeros((h, w), np.int32)
+    truth[10:25, 15:35] = 1
+    return flow, truth
+
+
+def test_kmeans_video_layers_background_zero_and_ids_kept():
+    flow, truth = _two_motions(t=3)
+    layers = kmeans_video_layers(flow, 2, np.random.default_rng(0))
+    assert layers.shape == (3, 40, 50)
+    for t in range(3):  # the border-touching motion is 0 in every frame, ids kept
+        np.testing.assert_array_equal(layers[t], truth)
+
+
+def test_match_clusters_permutes_to_the_reference():
+    ref = np.repeat(np.arange(3), 4).reshape(3, 4).astype(np.int32)
+    perm = np.array([2, 0, 1])[ref]
+    perm[0, 0] = -1
+    out = match_clusters(perm, ref, 3)
+    assert out[0, 0] == -1
+    np.testing.assert_array_equal(out.ravel()[1:], ref.ravel()[1:])
+
+
+def test_merge_joins_pieces_of_one_motion_only():
+    h, w = 60, 80
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    flow = np.stack([1.0 + 0.02 * xs, -0.5 + 0.01 * ys], axis=-1)  # one affine motion
+    flow[20:40, 30:60] = (3.0, 1.0)  # a second motion
+    labels = np.where(xs < 25, 0, np.where(ys < 30, 1, 2)).astype(np.int32)
+    labels[20:40, 30:60] = 3
+    video = np.stack([labels, labels])
+    merged = merge_similar_layers(video, np.stack([flow, flow]))
+    # pieces 0, 1, 2 of the affine field become one layer; the other motion stays apart
+    assert len(np.unique(merged[0][labels != 3])) == 1
+    assert np.all(merged[0][labels == 3] == merged[0][20, 30])
+    assert merged[0][20, 30] != merged[0][0, 0]
+
+
+def test_apply_merges_carries_a_coarse_merge_to_full_resolution():
+    layers = np.array([[[0, 1, 2, 3], [3, 2, 1, -1]]], np.int32)
+    before = np.array([[[0, 1, 2, 3]]], np.int32)
+    after = np.array([[[0, 0, 2, 2]]], np.int32)  # 1 joins 0, 3 joins 2
+    out = apply_merges(layers, before, after)
+    np.testing.assert_array_equal(out, [[[0, 0, 1, 1], [1, 1, 0, -1]]])
+
+
+def test_group_layers_sends_camera_layers_to_the_background():
+    flow, truth = _two_motions(t=2)
+    flow[:, 30:, :, 0] = -2.5  # a second background surface (parallax), touching the border
+    layers = np.where(truth == 1, 2, 0)[None].repeat(2, 0).astype(np.int32)
+    layers[:, 30:] = 1
+    group = group_layers(layers, flow, 2)
+    np.testing.assert_array_equal(group, [0, 0, 1])
+
+
+def test_layer_motion_cost_prefers_the_true_layer():
+    flow, truth = _two_motions()
+    cost = layer_motion_cost(flow[0], truth, np.array([True, False]), min_sigma=0.25, max_cost=10.0)
+    assert cost.shape == (2, 40, 50) and (cost >= 0).all() and cost.min(axis=0).max() == 0
+    np.testing.assert_array_equal(np.argmin(cost, axis=0), truth)
+    # a layer too small to fit a motion costs max_cost everywhere, before the shift
+    tiny = np.zeros_like(truth)
+    tiny[0, 0] = 1
+    cost = layer_motion_cost(flow[0], tiny, np.array([True, False]), min_sigma=0.25, max_cost=10.0)
+    assert np.all(cost[0] == 0)
+
+
+def test_band_around_label_boundaries():
+    labels = np.zeros((20, 30), np.int32)
+    labels[:, 15:] = 1
+    band = near_boundaries(labels, 3)
+    cols = np.flatnonzero(band.any(axis=0))
+    assert cols.min() == 11 and cols.max() == 18 and band.all(axis=0)[cols].all()
+    assert not near_boundaries(np.zeros((5, 5), np.int32), 3).any()
+
+
+def test_alpha_expansion_with_an_empty_band_keeps_the_labels():
+    # issue 12: a banded pass on a frame without label boundaries has no free pixel
+    rng = np.random.default_rng(0)
+    img = rng.random((20, 20, 3)).astype(np.float32)
+    labels = np.zeros((20, 20), np.int32)
+    for k in (2, 3):
+        cost = rng.random((k, 20, 20))
+        res = alpha_expansion(
+            cost, grabcut_weights(img), labels=labels, free=np.zeros((20, 20), bool)
+        )
+        np.testing.assert_array_equal(res.labels, labels)
+        assert res.energy == pytest.approx(cost[0].sum())
+
+
+def test_grabcut_pass_on_a_frame_without_boundaries():
+    # issue 12 ("Iteration of zero-sized operands is not enabled" on real DAVIS clips): in
+    # a banded pass, a frame whose labels hold one group has an empty band
+    seq = make_layered_sequence(height=40, width=50, num_frames=3, rng=0)
+    frames = np.stack(seq.frames).astype(np.float32)
+    motion = np.concatenate([seq.flows, seq.flows[-1:]], axis=0)
+    seg = (seq.masks > 0).astype(np.int32)
+    seg[1] = 0  # no boundary in frame 1: nothing to relabel there
+    sub = seg.copy()
+    out, out_sub = grabcut_pass(
+        frames,
+        motion,
+        seq.flows,
+        seg,
+        sub,
+        group=np.array([0, 1]),
+        num_groups=2,
+        band=4,
+        rng=np.random.default_rng(0),
+        smoothness=50.0,
+        color_weight=1.0,
+        temporal_weight=1.0,
+        min_sigma=0.25,
+        max_cost=10.0,
+        max_cycles=1,
+    )
+    np.testing.assert_array_equal(out[1], 0)
+    # far from the boundaries nothing moves; the other frames keep most of their labels
+    assert (out[0] == seg[0]).mean() > 0.9 and out_sub.shape == sub.shape
+
+
+def test_graphcut_labels_on_ground_truth_flow():
+    seq = make_layered_sequence(height=60, width=80, num_frames=3, rng=0)
+    frames = np.stack(seq.frames).astype(np.float32)
+    motion = np.concatenate([seq.flows, -seq.flows[-1:]], axis=0)
+    labels = graphcut_labels(frames, seq.flows, motion, num_layers=4, rng=np.random.default_rng(0))
+    assert labels.shape == (3, 60, 80) and len(np.unique(labels)) == 4
+    # each true layer is one label
+    for k in range(4):
+        values, counts = np.unique(labels[seq.masks == k], return_counts=True)
+        assert counts.max() / counts.sum() > 0.9
