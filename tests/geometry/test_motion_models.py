@@ -36,7 +36,7 @@ def test_minimal_sample_is_exact(model_class):
     truth, src, dst = correspondences(model_class, n=model_class.min_samples, seed=1)
     est = model_class.estimate(src, dst)
     np.testing.assert_allclose(est.matrix, truth.matrix, atol=1e-9)
-    mats, ok = model_class._fit_minimal_batch(src[None], dst[None])
+    mats, ok = model_class.fit_minimal_batch(src[None], dst[None])
     assert ok[0]
     np.testing.assert_allclose(mats[0], truth.matrix, atol=1e-9)
 
@@ -77,13 +77,13 @@ def test_numba_residuals_match_reference(model_class):
     truth, src, dst = correspondences(model_class, seed=4, noise=2.0)
     mats = np.stack([truth.matrix, np.eye(3), true_matrix(model_class, np.random.default_rng(9))])
     np.testing.assert_allclose(
-        model_class._residuals_batch(mats, src, dst),
+        model_class.residuals_batch(mats, src, dst),
         model_class._residuals_reference(mats, src, dst),
         rtol=1e-12,
     )
     # a point mapped to infinity has an infinite residual, never NaN
     h = np.array([[1.0, 0, 0], [0, 1, 0], [-1.0, 0, 1]])
-    r = HomographyModel._residuals_batch(h, np.array([[1.0, 0.0]]), np.zeros((1, 2)))
+    r = HomographyModel.residuals_batch(h, np.array([[1.0, 0.0]]), np.zeros((1, 2)))
     assert np.isinf(r).all()
     assert np.isinf(HomographyModel(h).apply([[1.0, 0.0]])).all()
 
@@ -114,7 +114,7 @@ def test_homography_three_collinear_of_four_fails():
     est = HomographyModel.estimate(src, dst)
     assert not est
     assert "undetermined" in est.message or "collinear" in est.message
-    assert not HomographyModel._sample_ok(src[None], dst[None])[0]
+    assert not HomographyModel.sample_ok(src[None], dst[None])[0]
 
 
 def test_collapsed_dst_fails():
@@ -172,7 +172,7 @@ def test_homography_minimal_kernel_matches_reference():
     h = HomographyModel(true_matrix(HomographyModel, rng))
     dst[:32] = h.apply(src[:32].reshape(-1, 2)).reshape(32, 4, 2)
     src[40, 2] = src[40, 0]  # repeated point: degenerate
-    fast, ok = HomographyModel._fit_minimal_batch(src, dst)
+    fast, ok = HomographyModel.fit_minimal_batch(src, dst)
     ref, ok_ref = HomographyModel._fit_minimal_reference(src, dst)
     assert not ok[40] and not ok_ref[40]
     np.testing.assert_array_equal(ok, ok_ref)
@@ -193,7 +193,7 @@ def test_subset_dlt_matches_estimate():
 
 def test_subset_fits_match_estimate(model_class):
     truth, src, dst = correspondences(model_class, n=80, seed=13, noise=1.0)
-    prepared = model_class._prepare(src, dst)
+    prepared = model_class.subset_fitter(src, dst)
     pick = np.arange(80) % 3 != 0
     fast = prepared.fit(pick)
     # linear models: the same least squares; homography: the algebraic DLT error
@@ -203,3 +203,16 @@ def test_subset_fits_match_estimate(model_class):
         fast.matrix, model_class.estimate(src[pick], dst[pick]).matrix, rtol=tol, atol=tol
     )
     np.testing.assert_allclose(prepared.fit(np.flatnonzero(pick)).matrix, fast.matrix)
+
+
+def test_every_model_implements_the_ransac_protocol():
+    from motion4d.geometry import FundamentalModel, RansacModel, SubsetFitter
+
+    rng = np.random.default_rng(0)
+    src = rng.uniform(0, 100, (20, 2))
+    for cls in [*(m.function for m in MODELS.values()), FundamentalModel]:
+        model = cls.estimate(src, src + rng.normal(0, 0.1, src.shape) + 1.0)
+        assert isinstance(model, RansacModel), cls
+        assert isinstance(cls.subset_fitter(src, src + 1.0), SubsetFitter), cls
+        batch = np.stack([src[: cls.min_samples], src[1 : cls.min_samples + 1]])
+        assert cls.sample_ok(batch, batch + 1.0).shape == (2,)

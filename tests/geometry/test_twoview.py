@@ -63,7 +63,7 @@ def test_sampson_kernel_matches_reference():
     cam0, cam1, _, x0, x1, _ = two_view_scene(noise=1.0)
     mats = np.stack([true_fundamental(cam0, cam1), np.eye(3)[[1, 0, 2]] * [1, -1, 0]])
     np.testing.assert_allclose(
-        FundamentalModel._residuals_batch(mats, x0, x1),
+        FundamentalModel.residuals_batch(mats, x0, x1),
         FundamentalModel._residuals_reference(mats, x0, x1),
         rtol=1e-10,
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from motion4d._validate import check_flow, check_positive
-from motion4d.flow.warp import _warp
+from motion4d.flow.warp import warp_bilinear
 
 __all__ = ["forward_backward_error", "occlusion_mask"]
 
@@ -16,7 +16,7 @@ def _backward_at_target(
     """Validated forward flow, backward flow sampled at x + w_f(x), and in-bounds mask."""
     fw = check_flow(forward, "forward")
     bw = check_flow(backward, "backward", shape=fw.shape[:2])
-    bw_at, inside = _warp(np.ascontiguousarray(bw), np.nan_to_num(fw), "replicate")
+    bw_at, inside = warp_bilinear(np.ascontiguousarray(bw), np.nan_to_num(fw), "replicate")
     return fw, bw_at, inside
 
 

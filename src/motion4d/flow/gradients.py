@@ -19,7 +19,8 @@ _KERNELS: dict[str, tuple[np.ndarray, np.ndarray | None]] = {
 GRADIENT_METHODS = tuple(_KERNELS)
 
 
-def _gradients(image: np.ndarray, method: str) -> tuple[np.ndarray, np.ndarray]:
+def gradients_xy(image: np.ndarray, method: str) -> tuple[np.ndarray, np.ndarray]:
+    """Derivatives (gx, gy) of a validated float image with the `method` kernels."""
     import cv2
 
     deriv, smooth = _KERNELS[method]
@@ -34,7 +35,8 @@ def _gradients(image: np.ndarray, method: str) -> tuple[np.ndarray, np.ndarray]:
     return gx, gy
 
 
-def _check_method(method: str) -> None:
+def check_gradient_method(method: str) -> None:
+    """Raise the `check_choice` ValueError unless `method` is one of `GRADIENT_METHODS`."""
     check_choice(method, GRADIENT_METHODS, "gradient method")
 
 
@@ -63,8 +65,8 @@ def image_gradients(image: np.ndarray, *, method: str = "central") -> tuple[np.n
     >>> float(ix[4, 4]), float(iy[4, 4])
     (0.1, 0.0)
     """
-    _check_method(method)
-    return _gradients(check_image(image, gray=True), method)
+    check_gradient_method(method)
+    return gradients_xy(check_image(image, gray=True), method)
 
 
 def temporal_gradient(image0: np.ndarray, image1: np.ndarray) -> np.ndarray:
@@ -91,7 +93,7 @@ def spatiotemporal_gradients(
     -------
     ix, iy, it : ndarray of shape (H, W), float32
     """
-    _check_method(method)
+    check_gradient_method(method)
     a, b = check_image_pair(image0, image1)
-    ix, iy = _gradients(0.5 * (a + b), method)
+    ix, iy = gradients_xy(0.5 * (a + b), method)
     return ix, iy, b - a

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from motion4d._validate import check_image_pair, check_positive
-from motion4d.flow.gradients import _check_method, _gradients
+from motion4d.flow.gradients import check_gradient_method, gradients_xy
 from motion4d.flow.pyramid import coarse_to_fine
 
 __all__ = ["flow_horn_schunck"]
@@ -25,7 +25,7 @@ def _hs_level(
     """Jacobi iterations of Horn-Schunck around the current flow; returns the increment."""
     import cv2
 
-    ix, iy = _gradients(0.5 * (level0 + warped1), gradient)
+    ix, iy = gradients_xy(0.5 * (level0 + warped1), gradient)
     u0, v0 = flow[..., 0], flow[..., 1]
     # linearised data term around the current flow: Ix u + Iy v + c = 0
     c = (warped1 - level0) - ix * u0 - iy * v0
@@ -83,7 +83,7 @@ def flow_horn_schunck(
     """
     i0, i1 = check_image_pair(image0, image1, min_size=4)
     check_positive(alpha, "alpha")
-    _check_method(gradient)
+    check_gradient_method(gradient)
     if num_iter < 1:
         raise ValueError(f"num_iter must be >= 1; got {num_iter}")
     if num_levels is not None and num_levels < 1:

@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 
 from motion4d._validate import check_image_pair, check_positive
-from motion4d.flow.gradients import _check_method, _gradients
+from motion4d.flow.gradients import check_gradient_method, gradients_xy
 from motion4d.flow.pyramid import coarse_to_fine
 
 __all__ = ["LucasKanadeFlow", "flow_lucas_kanade", "lucas_kanade"]
@@ -46,7 +46,7 @@ def _lk_increment(
     level0: np.ndarray, warped1: np.ndarray, sigma: float, gradient: str, eps: float
 ) -> np.ndarray:
     """Solve the windowed normal equations (M + eps I) d = -b at every pixel."""
-    ix, iy = _gradients(0.5 * (level0 + warped1), gradient)
+    ix, iy = gradients_xy(0.5 * (level0 + warped1), gradient)
     a, b, c, p, q = _structure(ix, iy, warped1 - level0, sigma)
     a = a + eps
     c = c + eps
@@ -105,7 +105,7 @@ def lucas_kanade(
     i0, i1 = check_image_pair(image0, image1, min_size=4)
     check_positive(sigma, "sigma")
     check_positive(regularization, "regularization", allow_zero=True)
-    _check_method(gradient)
+    check_gradient_method(gradient)
     if num_levels is not None and num_levels < 1:
         raise ValueError(f"num_levels must be >= 1; got {num_levels}")
     if num_warps < 1:
@@ -118,7 +118,7 @@ def lucas_kanade(
         num_levels=num_levels,
         num_warps=num_warps,
     )
-    ix, iy = _gradients(i0, gradient)
+    ix, iy = gradients_xy(i0, gradient)
     a, b, c, _, _ = _structure(ix, iy, np.zeros_like(ix), sigma)
     return LucasKanadeFlow(flow, _min_eigenvalue(a, b, c).astype(np.float32))
 

@@ -38,10 +38,11 @@ def median_filter_flow(flow: np.ndarray, *, size: int = 5) -> np.ndarray:
         raise ValueError(f"size must be 3 or 5; got {size!r}")
     if np.isnan(f).any():
         raise ValueError("flow must not contain NaN")
-    return _median(f, size)
+    return median_flow(f, size)
 
 
-def _median(flow: np.ndarray, size: int) -> np.ndarray:
+def median_flow(flow: np.ndarray, size: int) -> np.ndarray:
+    """Median of each flow component in a size x size window: `median_filter_flow`'s solver."""
     import cv2
 
     out = np.empty_like(flow)
@@ -79,10 +80,11 @@ def occlusion_likelihood(
     r = np.asarray(residual, np.float32)
     if r.shape != f.shape[:2]:
         raise ValueError(f"residual must have shape {f.shape[:2]}; got {r.shape}")
-    return _occlusion(f, r, sigma_divergence, sigma_residual)
+    return occlusion_weights(f, r, sigma_divergence, sigma_residual)
 
 
-def _occlusion(flow: np.ndarray, residual: np.ndarray, sd: float, sr: float) -> np.ndarray:
+def occlusion_weights(flow: np.ndarray, residual: np.ndarray, sd: float, sr: float) -> np.ndarray:
+    """Occlusion likelihood (divergence, residual), floored: `occlusion_likelihood`'s solver."""
     div = np.gradient(flow[..., 0], axis=1) + np.gradient(flow[..., 1], axis=0)
     div = np.minimum(div, 0.0)
     out = np.exp(-(div * div) / (2.0 * sd * sd) - (residual * residual) / (2.0 * sr * sr))
@@ -168,10 +170,10 @@ def weighted_median_filter_flow(
         raise ValueError(f"radius must be a positive integer; got {radius!r}")
     if size not in (3, 5):
         raise ValueError(f"size must be 3 or 5; got {size!r}")
-    return _weighted_median(f, g, occ, int(radius), sigma_spatial, sigma_intensity, size)
+    return weighted_median_flow(f, g, occ, int(radius), sigma_spatial, sigma_intensity, size)
 
 
-def _weighted_median(
+def weighted_median_flow(
     flow: np.ndarray,
     guide: np.ndarray,
     occlusion: np.ndarray,
@@ -180,10 +182,11 @@ def _weighted_median(
     sigma_intensity: float,
     size: int,
 ) -> np.ndarray:
+    """Weighted median of the flow: the solver of `weighted_median_filter_flow`."""
     from motion4d.flow._variational_numba import _weighted_median_flow
 
     mask = _boundary_mask(flow, size)
-    out = _median(flow, size)
+    out = median_flow(flow, size)
     if mask.any():
         wm = _weighted_median_flow(
             np.ascontiguousarray(flow),

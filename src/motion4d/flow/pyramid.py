@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from motion4d.flow.warp import _warp, resize_flow
+from motion4d.flow.warp import resize_flow, warp_bilinear
 
 __all__ = ["build_pyramid", "coarse_to_fine", "pyramid_sizes"]
 
@@ -106,6 +106,6 @@ def coarse_to_fine(
         if flow.shape[:2] != (h, w):
             flow = resize_flow(flow, h, w)
         for _ in range(num_warps):
-            warped, _inside = _warp(pyr1[level], flow, "replicate")
+            warped, _inside = warp_bilinear(pyr1[level], flow, "replicate")
             flow = flow + solver(pyr0[level], warped, flow)
     return flow.astype(np.float32, copy=False)

@@ -71,18 +71,18 @@ def structure_texture(
         raise ValueError(f"num_iter must be a non-negative integer; got {num_iter!r}")
     if not 0.0 <= alpha <= 1.0:
         raise ValueError(f"alpha must be in [0, 1]; got {alpha!r}")
-    scaled = _rescale(img, -1.0, 1.0)
-    return _decompose(scaled, theta, int(num_iter), alpha)
+    scaled = rescale_range(img, -1.0, 1.0)
+    return decompose_scaled(scaled, theta, int(num_iter), alpha)
 
 
-def _rescale(image: np.ndarray, low: float, high: float) -> np.ndarray:
+def rescale_range(image: np.ndarray, low: float, high: float) -> np.ndarray:
     """Map the range of `image` linearly onto [low, high] (constant images map to low)."""
     lo, hi = float(image.min()), float(image.max())
     span = hi - lo if hi > lo else 1.0
     return ((image - lo) * ((high - low) / span) + low).astype(np.float32)
 
 
-def _decompose(
+def decompose_scaled(
     scaled: np.ndarray, theta: float, num_iter: int, alpha: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Texture and structure of an image already scaled to [-1, 1] (trusted inputs)."""

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from motion4d._validate import check_image_pair, check_int
-from motion4d.flow.median import _median, _occlusion, _weighted_median
+from motion4d.flow.median import median_flow, occlusion_weights, weighted_median_flow
 from motion4d.flow.pyramid import build_pyramid, pyramid_sizes
-from motion4d.flow.structure_texture import _decompose, _rescale
+from motion4d.flow.structure_texture import decompose_scaled, rescale_range
 from motion4d.flow.warp import resize_flow
 
 __all__ = ["FAST_PARAMS", "VariationalFlowParams", "flow_fast", "flow_variational"]
@@ -319,10 +319,10 @@ def _prepare(i0: np.ndarray, i1: np.ndarray, p: VariationalFlowParams):
     guide = i0 * np.float32(255.0)
     if not p.texture:
         return i0 * np.float32(255.0), i1 * np.float32(255.0), guide
-    both = _rescale(np.stack([i0, i1]), -1.0, 1.0)
-    t0, _ = _decompose(both[0], p.rof_theta, p.rof_num_iter, p.texture_alpha)
-    t1, _ = _decompose(both[1], p.rof_theta, p.rof_num_iter, p.texture_alpha)
-    both = _rescale(np.stack([t0, t1]), 0.0, 255.0)
+    both = rescale_range(np.stack([i0, i1]), -1.0, 1.0)
+    t0, _ = decompose_scaled(both[0], p.rof_theta, p.rof_num_iter, p.texture_alpha)
+    t1, _ = decompose_scaled(both[1], p.rof_theta, p.rof_num_iter, p.texture_alpha)
+    both = rescale_range(np.stack([t0, t1]), 0.0, 255.0)
     return both[0], both[1], guide
 
 
@@ -415,12 +415,12 @@ def _classic_flow(i0: np.ndarray, i1: np.ndarray, p: VariationalFlowParams) -> n
                 if p.median_size:
                     if nonlocal_stage and min(h, w) > 2 * p.nonlocal_radius:
                         residual = it + ix * du + iy * dv
-                        occ = _occlusion(flow, residual, 0.3, 20.0)
-                        flow = _weighted_median(
+                        occ = occlusion_weights(flow, residual, 0.3, 20.0)
+                        flow = weighted_median_flow(
                             flow, guides[level], occ, p.nonlocal_radius, p.sigma_spatial,
                             p.sigma_intensity, p.median_size,
                         )  # fmt: skip
                     else:
-                        flow = _median(flow, p.median_size)
+                        flow = median_flow(flow, p.median_size)
     flow = resize_flow(flow, height, width)
     return np.ascontiguousarray(flow, np.float32)

@@ -9,7 +9,9 @@ from motion4d._validate import check_flow, check_image
 __all__ = ["resize_flow", "warp_image"]
 
 
-def _warp(image: np.ndarray, flow: np.ndarray, border: str) -> tuple[np.ndarray, np.ndarray]:
+def warp_bilinear(
+    image: np.ndarray, flow: np.ndarray, border: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Backward bilinear warp; returns the warped image and the in-bounds mask."""
     import cv2
 
@@ -55,7 +57,7 @@ def warp_image(
     if border not in ("replicate", "nan"):
         raise ValueError(f"border must be 'replicate' or 'nan'; got {border!r}")
     nan = np.isnan(f).any(axis=2)
-    out, inside = _warp(img, np.nan_to_num(f), border)
+    out, inside = warp_bilinear(img, np.nan_to_num(f), border)
     out[nan] = np.nan
     return out, inside & ~nan
 

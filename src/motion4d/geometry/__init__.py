@@ -1,8 +1,8 @@
 """Geometry: cameras, rotations, 2D motion models, robust estimation and two-view geometry.
 
 Everything is numpy float64. The 2D motion models (`TranslationModel` ...
-`HomographyModel`) and `FundamentalModel` share one protocol, so `ransac`,
-`lo_ransac` and `sequential_ransac` fit any of them.
+`HomographyModel`) and `FundamentalModel` implement one protocol, `RansacModel`, so
+`ransac`, `lo_ransac` and `sequential_ransac` fit any of them.
 """
 
 from motion4d.geometry.camera import (
@@ -43,7 +43,9 @@ from motion4d.geometry.motion_models import (
 )
 from motion4d.geometry.robust import (
     MultiModelResult,
+    RansacModel,
     RansacResult,
+    SubsetFitter,
     adaptive_num_iterations,
     lo_ransac,
     ransac,
@@ -103,8 +105,10 @@ __all__ = [
     "HomographyModel",
     "MotionModel",
     "MultiModelResult",
+    "RansacModel",
     "RansacResult",
     "SimilarityModel",
+    "SubsetFitter",
     "TranslationModel",
     "adaptive_num_iterations",
     "affine_factorization",

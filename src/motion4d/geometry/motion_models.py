@@ -76,7 +76,8 @@ class FailedEstimation:
         return f"FailedEstimation({self.message!r})"
 
 
-def _check_pair(src: object, dst: object, min_points: int, name: str) -> tuple[np.ndarray, ...]:
+def check_pair(src: object, dst: object, min_points: int, name: str) -> tuple[np.ndarray, ...]:
+    """Validate a pair of (N, 2) point sets of equal length with at least `min_points` points."""
     s = check_points(src, "src")
     d = check_points(dst, "dst")
     if len(s) != len(d):
@@ -125,7 +126,7 @@ def _degenerate_message(points: np.ndarray, w: np.ndarray | None, name: str, *, 
     return None
 
 
-def _degenerate_pair(
+def degenerate_pair(
     src: np.ndarray, dst: np.ndarray, w: np.ndarray | None, *, need_2d: bool
 ) -> str | None:
     """The degeneracy message of `src`, else of `dst` (None when both are fine)."""
@@ -134,7 +135,7 @@ def _degenerate_pair(
     )
 
 
-def _as_mask(select: np.ndarray, n: int) -> np.ndarray:
+def as_mask(select: np.ndarray, n: int) -> np.ndarray:
     """`select` (a bool mask or an index array into n points) as a bool mask of length n."""
     if select.dtype != np.bool_:
         mask = np.zeros(n, dtype=bool)
@@ -143,8 +144,17 @@ def _as_mask(select: np.ndarray, n: int) -> np.ndarray:
     return select
 
 
-def _hartley_normalization(points: np.ndarray) -> np.ndarray:
-    """Similarity T moving the centroid to 0 and the mean distance to sqrt(2) ([2]_)."""
+def hartley_normalization(points: np.ndarray) -> np.ndarray:
+    """Similarity T moving the centroid to 0 and the mean distance to sqrt(2) ([2]_).
+
+    Parameters
+    ----------
+    points : ndarray of shape (..., N, 2)
+
+    Returns
+    -------
+    ndarray of shape (..., 3, 3)
+    """
     c = points.mean(axis=-2)
     d = np.sqrt(np.sum((points - c[..., None, :]) ** 2, axis=-1)).mean(axis=-1)
     s = np.sqrt(2.0) / np.where(d > 0.0, d, 1.0)
@@ -155,6 +165,37 @@ def _hartley_normalization(points: np.ndarray) -> np.ndarray:
     t[..., 1, 2] = -s * c[..., 1]
     t[..., 2, 2] = 1.0
     return t
+
+
+def hartley_normalized(
+    src: np.ndarray, dst: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Both point sets Hartley-normalised ([2]_): the one normalisation of every estimator.
+
+    Parameters
+    ----------
+    src, dst : ndarray of shape (N, 2) or (B, N, 2)
+        Correspondences (one set, or a batch of minimal samples).
+
+    Returns
+    -------
+    sn, dn : ndarray of the shape of `src`
+        ``T_src x`` and ``T_dst x'`` in inhomogeneous coordinates.
+    ts, td : ndarray of shape (3, 3) or (B, 3, 3)
+        The similarities (`hartley_normalization`); a model fitted to (sn, dn) is
+        denormalised as ``inv(td) @ M @ ts`` (a homography) or ``td.T @ F @ ts`` (a
+        fundamental matrix).
+    """
+    ts = hartley_normalization(src)
+    td = hartley_normalization(dst)
+    return _apply_similarity(ts, src), _apply_similarity(td, dst), ts, td
+
+
+def _apply_similarity(t: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``T x`` for (N, 2) points and one (3, 3) T, or (B, N, 2) points and (B, 3, 3) T."""
+    if points.ndim == 2:
+        return points @ t[:2, :2].T + t[:2, 2]
+    return np.einsum("bij,bnj->bni", t[:, :2, :2], points) + t[:, None, :2, 2]
 
 
 def _apply_matrix(m: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -216,7 +257,7 @@ class MotionModel:
             raise ValueError(f"matrix of a {self.name} model must be invertible")
 
     @classmethod
-    def _trusted(cls, matrix: np.ndarray) -> MotionModel:
+    def from_trusted(cls, matrix: np.ndarray) -> MotionModel:
         """Wrap a matrix from a solver without the structure checks (RANSAC's inner loops)."""
         obj = cls.__new__(cls)
         m = cls._canonical(np.array(matrix, dtype=np.float64))
@@ -261,7 +302,7 @@ class MotionModel:
             Wrong shapes, mismatched lengths, non-finite coordinates or fewer
             than `min_samples` points.
         """
-        s, d = _check_pair(src, dst, cls.min_samples, f"a {cls.name} model")
+        s, d = check_pair(src, dst, cls.min_samples, f"a {cls.name} model")
         w = _check_weights(weights, len(s))
         return cls._estimate(s, d, w)
 
@@ -288,7 +329,12 @@ class MotionModel:
         return None
 
     @classmethod
-    def _prepare(cls, src: np.ndarray, dst: np.ndarray) -> object:
+    def sample_ok(cls, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        """(B,) mask of the (B, m, 2) minimal samples worth fitting: all of them by default."""
+        return np.ones(len(src), dtype=bool)
+
+    @classmethod
+    def subset_fitter(cls, src: np.ndarray, dst: np.ndarray) -> object:
         """Precomputation for repeated fits of subsets of `src`, `dst` (see `ransac`)."""
         return _LinearSubsets(cls, src, dst)
 
@@ -298,26 +344,11 @@ class MotionModel:
         raise NotImplementedError
 
     @classmethod
-    def _fit_fast(cls, src: np.ndarray, dst: np.ndarray) -> MotionModel | FailedEstimation:
-        """Least squares without the degeneracy pre-checks (LO-RANSAC's inner loops)."""
-        return cls._from_fast_fit(cls._fit(src, dst, None))
-
-    @classmethod
-    def _from_fast_fit(cls, m: np.ndarray | str) -> MotionModel | FailedEstimation:
-        """The model of a `_fit`-style result, or a failure when it is degenerate."""
-        if isinstance(m, str) or not np.isfinite(m).all():
-            return FailedEstimation("degenerate sample")
-        try:
-            return cls(m)
-        except ValueError as err:
-            return FailedEstimation(f"degenerate data: {err}")
-
-    @classmethod
     def _fit(cls, src: np.ndarray, dst: np.ndarray, w: np.ndarray | None) -> np.ndarray | str:
         raise NotImplementedError
 
     @classmethod
-    def _fit_minimal_batch(cls, src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def fit_minimal_batch(cls, src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Fit (B, m, 2) minimal samples at once -> (B, 3, 3) matrices and a (B,) valid mask."""
         out = np.zeros((len(src), 3, 3))
         ok = np.zeros(len(src), dtype=bool)
@@ -329,7 +360,7 @@ class MotionModel:
         return out, ok
 
     @classmethod
-    def _residuals_batch(cls, matrices: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    def residuals_batch(cls, matrices: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """Transfer errors of (..., 3, 3) hypotheses on all points -> (..., N) (numba kernel)."""
         from motion4d.geometry._kernels import transfer_sq
 
@@ -339,7 +370,7 @@ class MotionModel:
 
     @classmethod
     def _residuals_reference(cls, matrices: np.ndarray, src: np.ndarray, dst: np.ndarray):
-        """Readable numpy reference of `_residuals_batch`."""
+        """Readable numpy reference of `residuals_batch`."""
         diff = _apply_matrix(np.asarray(matrices, dtype=np.float64), src) - dst
         with np.errstate(invalid="ignore"):
             r = np.sqrt(np.sum(diff * diff, axis=-1))
@@ -355,13 +386,14 @@ class MotionModel:
         geometric minimiser, so this is `estimate`; `HomographyModel` overrides
         it with Levenberg-Marquardt iterations.
         """
-        s, d = _check_pair(src, dst, self.min_samples, f"a {self.name} model")
+        s, d = check_pair(src, dst, self.min_samples, f"a {self.name} model")
         w = _check_weights(weights, len(s))
-        return self._refine(s, d, w)
+        return self.refine_trusted(s, d, w)
 
-    def _refine(
+    def refine_trusted(
         self, src: np.ndarray, dst: np.ndarray, w: np.ndarray | None
     ) -> MotionModel | FailedEstimation:
+        """Least-squares refit on trusted (validated) inliers; the linear models re-estimate."""
         return self._estimate(src, dst, w)
 
     # -- use ------------------------------------------------------------------
@@ -393,8 +425,8 @@ class MotionModel:
         -------
         ndarray of shape (N,)
         """
-        s, d = _check_pair(src, dst, 0, f"a {self.name} model")
-        return self._residuals_batch(self.matrix, s, d)
+        s, d = check_pair(src, dst, 0, f"a {self.name} model")
+        return self.residuals_batch(self.matrix, s, d)
 
     def inverse(self) -> MotionModel:
         """The inverse transform (same model class)."""
@@ -435,7 +467,7 @@ class _LinearSubsets:
     def fit(self, select: np.ndarray, model: object = None) -> MotionModel | FailedEstimation:
         from motion4d.geometry._kernels import pair_moments
 
-        select = _as_mask(select, len(self.src))
+        select = as_mask(select, len(self.src))
         mom = pair_moments(self.src, self.dst, select)
         n = mom[0]
         if n < self.model_class.min_samples:
@@ -451,7 +483,7 @@ class _LinearSubsets:
         m[:2, :2] = lin
         # dst - cd = lin (src - cs) + (md - lin ms)
         m[:2, 2] = md - lin @ ms + self.cd - lin @ self.cs
-        return self.model_class._trusted(m)
+        return self.model_class.from_trusted(m)
 
 
 class TranslationModel(MotionModel):
@@ -485,7 +517,8 @@ class TranslationModel(MotionModel):
         return np.eye(2)
 
     @classmethod
-    def _fit_minimal_batch(cls, src, dst):
+    def fit_minimal_batch(cls, src, dst):
+        """Minimal translations of (B, 1, 2) samples -> (B, 3, 3) matrices, valid mask."""
         out = np.broadcast_to(np.eye(3), (len(src), 3, 3)).copy()
         out[:, :2, 2] = dst[:, 0] - src[:, 0]
         return out, np.ones(len(src), dtype=bool)
@@ -545,7 +578,7 @@ class EuclideanModel(MotionModel):
 
     @classmethod
     def _degenerate(cls, src, dst, w):
-        return _degenerate_pair(src, dst, w, need_2d=False)
+        return degenerate_pair(src, dst, w, need_2d=False)
 
     @classmethod
     def _fit(cls, src, dst, w):
@@ -566,7 +599,8 @@ class EuclideanModel(MotionModel):
         return np.array([[a.real, -a.imag], [a.imag, a.real]])
 
     @classmethod
-    def _fit_minimal_batch(cls, src, dst):
+    def fit_minimal_batch(cls, src, dst):
+        """Minimal Euclidean fits of (B, 2, 2) samples -> (B, 3, 3) matrices, valid mask."""
         zs, zd = _complex(src), _complex(dst)
         a = (zd[:, 1] - zd[:, 0]) * np.conj(zs[:, 1] - zs[:, 0])
         n = np.abs(a)
@@ -604,7 +638,7 @@ class SimilarityModel(MotionModel):
 
     @classmethod
     def _degenerate(cls, src, dst, w):
-        return _degenerate_pair(src, dst, w, need_2d=False)
+        return degenerate_pair(src, dst, w, need_2d=False)
 
     @classmethod
     def _fit(cls, src, dst, w):
@@ -621,7 +655,8 @@ class SimilarityModel(MotionModel):
         return np.array([[a.real, -a.imag], [a.imag, a.real]])
 
     @classmethod
-    def _fit_minimal_batch(cls, src, dst):
+    def fit_minimal_batch(cls, src, dst):
+        """Minimal similarities of (B, 2, 2) samples -> (B, 3, 3) matrices, valid mask."""
         zs, zd = _complex(src), _complex(dst)
         ds = zs[:, 1] - zs[:, 0]
         dd = zd[:, 1] - zd[:, 0]
@@ -646,7 +681,7 @@ class AffineModel(MotionModel):
 
     @classmethod
     def _degenerate(cls, src, dst, w):
-        return _degenerate_pair(src, dst, w, need_2d=True)
+        return degenerate_pair(src, dst, w, need_2d=True)
 
     @classmethod
     def _fit(cls, src, dst, w):
@@ -676,7 +711,8 @@ class AffineModel(MotionModel):
         return csd.T @ np.linalg.inv(css)
 
     @classmethod
-    def _fit_minimal_batch(cls, src, dst):
+    def fit_minimal_batch(cls, src, dst):
+        """Minimal affine maps of (B, 3, 2) samples -> (B, 3, 3) matrices, valid mask."""
         e1 = src[:, 1] - src[:, 0]
         e2 = src[:, 2] - src[:, 0]
         f1 = dst[:, 1] - dst[:, 0]
@@ -727,16 +763,15 @@ class _DltMoments:
     """
 
     def __init__(self, src: np.ndarray, dst: np.ndarray) -> None:
-        self.ts = _hartley_normalization(src)
-        td = _hartley_normalization(dst)
+        sn, dn, self.ts, td = hartley_normalized(src, dst)
         self.td_inv = np.linalg.inv(td)
-        self.sn = np.ascontiguousarray(src @ self.ts[:2, :2].T + self.ts[:2, 2])
-        self.dn = np.ascontiguousarray(dst @ td[:2, :2].T + td[:2, 2])
+        self.sn = np.ascontiguousarray(sn)
+        self.dn = np.ascontiguousarray(dn)
 
     def fit(self, select: np.ndarray, model: object = None) -> HomographyModel | FailedEstimation:
         from motion4d.geometry._kernels import dlt_normal_matrix
 
-        select = _as_mask(select, len(self.sn))
+        select = as_mask(select, len(self.sn))
         ata = dlt_normal_matrix(self.sn, self.dn, select)
         evals, evecs = np.linalg.eigh(ata)
         if evals[1] <= 1e-16 * max(evals[-1], 1e-300):
@@ -744,7 +779,7 @@ class _DltMoments:
         m = self.td_inv @ evecs[:, 0].reshape(3, 3) @ self.ts
         if not np.isfinite(m).all():
             return FailedEstimation("degenerate sample")
-        return HomographyModel._trusted(m)
+        return HomographyModel.from_trusted(m)
 
 
 class HomographyModel(MotionModel):
@@ -779,44 +814,33 @@ class HomographyModel(MotionModel):
 
     @classmethod
     def _degenerate(cls, src, dst, w):
-        return _degenerate_pair(src, dst, w, need_2d=True)
+        return degenerate_pair(src, dst, w, need_2d=True)
 
     @classmethod
     def _fit(cls, src, dst, w):
-        return cls._dlt(src, dst, w, fast=False)
+        return cls._dlt(src, dst, w)
 
     @classmethod
-    def _fit_fast(cls, src, dst):
-        return cls._from_fast_fit(cls._dlt(src, dst, None, fast=True))
-
-    @classmethod
-    def _dlt(cls, src, dst, w, *, fast: bool):
-        ts = _hartley_normalization(src)
-        td = _hartley_normalization(dst)
-        sn = src @ ts[:2, :2].T + ts[:2, 2]
-        dn = dst @ td[:2, :2].T + td[:2, 2]
+    def _dlt(cls, src, dst, w):
+        sn, dn, ts, td = hartley_normalized(src, dst)
         a = _dlt_rows(sn, dn)
         if w is not None:
             sw = np.sqrt(np.concatenate([w, w]))
             a = a * sw[:, None]
-        if fast:
-            evals, evecs = np.linalg.eigh(a.T @ a)
-            h = evecs[:, 0]
-            sv = np.sqrt(np.maximum(evals[::-1], 0.0))
-        else:
-            _, sv, vt = np.linalg.svd(a, full_matrices=len(a) < 9)
-            h = vt[-1]
+        _, sv, vt = np.linalg.svd(a, full_matrices=len(a) < 9)
+        h = vt[-1]
         if sv[7] <= 1e-8 * sv[0]:
             return "homography is undetermined (collinear or repeated points)"
         hn = h.reshape(3, 3)
         return np.linalg.inv(td) @ hn @ ts
 
     @classmethod
-    def _prepare(cls, src: np.ndarray, dst: np.ndarray) -> _DltMoments:
+    def subset_fitter(cls, src: np.ndarray, dst: np.ndarray) -> _DltMoments:
+        """Normalised DLT moments of all points, for repeated subset fits (LO-RANSAC)."""
         return _DltMoments(src, dst)
 
     @classmethod
-    def _fit_minimal_batch(cls, src, dst):
+    def fit_minimal_batch(cls, src, dst):
         """Normalized 4-point DLT of (B, 4, 2) samples (numba kernel)."""
         from motion4d.geometry._kernels import homography_minimal
 
@@ -824,11 +848,8 @@ class HomographyModel(MotionModel):
 
     @classmethod
     def _fit_minimal_reference(cls, src, dst):
-        """Readable numpy reference of `_fit_minimal_batch` (batched SVD)."""
-        ts = _hartley_normalization(src)
-        td = _hartley_normalization(dst)
-        sn = np.einsum("bij,bnj->bni", ts[:, :2, :2], src) + ts[:, None, :2, 2]
-        dn = np.einsum("bij,bnj->bni", td[:, :2, :2], dst) + td[:, None, :2, 2]
+        """Readable numpy reference of `fit_minimal_batch` (batched SVD)."""
+        sn, dn, ts, td = hartley_normalized(src, dst)
         a = _dlt_rows(sn, dn)
         _, sv, vt = np.linalg.svd(a)
         h = vt[:, -1].reshape(-1, 3, 3)
@@ -838,7 +859,7 @@ class HomographyModel(MotionModel):
         return out, ok & np.isfinite(out).all(axis=(1, 2))
 
     @classmethod
-    def _sample_ok(cls, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    def sample_ok(cls, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """Reject minimal samples with 3 collinear points or inconsistent orientation.
 
         A homography of points in front of the line at infinity preserves (or
@@ -857,15 +878,12 @@ class HomographyModel(MotionModel):
                 ok &= s == sign
         return ok
 
-    def _refine(self, src, dst, w, *, num_iter: int = 10, tolerance: float = 1e-8):
+    def refine_trusted(self, src, dst, w, *, num_iter: int = 10, tolerance: float = 1e-8):
         """Levenberg-Marquardt on the weighted squared transfer errors (normalised coordinates)."""
         msg = self._degenerate(src, dst, w)
         if msg is not None:
             return FailedEstimation(msg)
-        ts = _hartley_normalization(src)
-        td = _hartley_normalization(dst)
-        sn = src @ ts[:2, :2].T + ts[:2, 2]
-        dn = dst @ td[:2, :2].T + td[:2, 2]
+        sn, dn, ts, td = hartley_normalized(src, dst)
         h = (td @ self.matrix @ np.linalg.inv(ts)).reshape(-1)
         h /= np.linalg.norm(h)
         ww = np.ones(len(src)) if w is None else w

@@ -1,19 +1,9 @@
 """Robust estimation: RANSAC, MSAC scoring, LO-RANSAC and sequential multi-model RANSAC.
 
-`ransac` works with any model class following the protocol of
-`motion4d.geometry.motion_models.MotionModel` (and
-`motion4d.geometry.twoview.FundamentalModel`):
-
-- ``min_samples``: the size m of a minimal sample;
-- ``_fit_minimal_batch(src, dst)``: fit (B, m, 2) minimal samples at once, giving
-  (B, 3, 3) matrices and a (B,) validity mask;
-- ``_residuals_batch(matrices, src, dst)``: (B, N) residuals in pixels;
-- ``_sample_ok(src, dst)`` (optional): reject degenerate samples before fitting;
-- ``_prepare(src, dst)`` (optional): an object whose ``fit(select)`` returns the
-  least-squares model of a subset (bool mask or indices) of the data, used by
-  the local optimisation and the final refit (``_fit_fast`` otherwise);
-- ``_trusted(matrix)``: wrap a solver's matrix without re-validation;
-- ``model._refine(src, dst, weights)``: geometric refinement on the inliers.
+`ransac` works with any model class that implements the `RansacModel` protocol: every
+2D motion model of `motion4d.geometry.motion_models` and
+`motion4d.geometry.twoview.FundamentalModel`. To add a model, implement the members of
+`RansacModel` (and `SubsetFitter` for its least-squares refits); nothing else is looked up.
 
 References
 ----------
@@ -32,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -40,12 +30,77 @@ from motion4d._validate import check_points, check_positive
 
 __all__ = [
     "MultiModelResult",
+    "RansacModel",
     "RansacResult",
+    "SubsetFitter",
     "adaptive_num_iterations",
     "lo_ransac",
     "ransac",
     "sequential_ransac",
 ]
+
+
+@runtime_checkable
+class SubsetFitter(Protocol):
+    """Least-squares fits of subsets of fixed correspondences (`RansacModel.subset_fitter`)."""
+
+    def fit(self, select: np.ndarray, model: object = None) -> Any:
+        """The model of the points selected by a bool mask or an index array.
+
+        Returns a model (truthy) or a falsy `FailedEstimation` when the subset is
+        degenerate.
+        """
+        ...
+
+
+@runtime_checkable
+class RansacModel(Protocol):
+    """The contract between `ransac` and a model class (a 3 x 3 matrix model).
+
+    Attributes
+    ----------
+    min_samples : int
+        The size m of a minimal sample.
+    matrix : ndarray of shape (3, 3)
+        The model's matrix (instances).
+
+    Notes
+    -----
+    ``Model(matrix)`` must validate a matrix and raise ValueError when it is not a valid
+    model; `from_trusted` wraps a solver's matrix without that check.
+    """
+
+    min_samples: ClassVar[int]
+    matrix: np.ndarray
+
+    @classmethod
+    def fit_minimal_batch(cls, src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fit (B, m, 2) minimal samples at once -> (B, 3, 3) matrices, (B,) valid mask."""
+        ...
+
+    @classmethod
+    def residuals_batch(cls, matrices: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        """Residuals in pixels of (..., 3, 3) hypotheses on (N, 2) points -> (..., N)."""
+        ...
+
+    @classmethod
+    def sample_ok(cls, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        """(B,) mask of the (B, m, 2) minimal samples worth fitting (degenerate ones False)."""
+        ...
+
+    @classmethod
+    def subset_fitter(cls, src: np.ndarray, dst: np.ndarray) -> SubsetFitter:
+        """Precomputation for repeated least-squares fits of subsets (local optimisation)."""
+        ...
+
+    @classmethod
+    def from_trusted(cls, matrix: np.ndarray) -> RansacModel:
+        """The model of a solver's matrix, without re-validation."""
+        ...
+
+    def refine_trusted(self, src: np.ndarray, dst: np.ndarray, w: np.ndarray | None) -> Any:
+        """Geometric refinement on (validated) inliers: a model or a falsy failure."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -172,17 +227,14 @@ class _Scorer:
         self.dst = dst
         self.thr2 = threshold * threshold
         self.scoring = scoring
-        prepare = getattr(model_class, "_prepare", None)
-        self.prepared = None if prepare is None else prepare(src, dst)
+        self.prepared = model_class.subset_fitter(src, dst)
 
     def fit(self, select: np.ndarray, model=None):
         """Least-squares model of the points selected by a bool mask or an index array."""
-        if self.prepared is not None:
-            return self.prepared.fit(select)
-        return self.model_class._fit_fast(self.src[select], self.dst[select])
+        return self.prepared.fit(select)
 
     def residuals(self, model) -> np.ndarray:
-        return self.model_class._residuals_batch(model.matrix, self.src, self.dst)
+        return self.model_class.residuals_batch(model.matrix, self.src, self.dst)
 
     def cost(self, res: np.ndarray) -> float:
         return float(_cost(res, self.thr2, self.scoring))
@@ -368,25 +420,24 @@ def ransac(
     best_cost = math.inf
     needed = float(max_iter)
     it = 0
-    sample_ok = getattr(model_class, "_sample_ok", None)
     while it < min(needed, max_iter):
         count = int(min(batch_size, max_iter - it, max(1, math.ceil(needed - it))))
         idx = _draw_samples(gen, n, m, count)
         it += count
         ss, ds = s[idx], d[idx]
-        ok = np.ones(count, dtype=bool) if sample_ok is None else sample_ok(ss, ds)
+        ok = model_class.sample_ok(ss, ds)
         if not ok.any():
             continue
-        mats, valid = model_class._fit_minimal_batch(ss[ok], ds[ok])
+        mats, valid = model_class.fit_minimal_batch(ss[ok], ds[ok])
         mats = mats[valid]
         if len(mats) == 0:
             continue
-        res = model_class._residuals_batch(mats, s, d)
+        res = model_class.residuals_batch(mats, s, d)
         costs = _cost(res, thr2, scoring)
         k = int(np.argmin(costs))
         if costs[k] >= best_cost:
             continue
-        cand = model_class._trusted(mats[k])
+        cand = model_class.from_trusted(mats[k])
         cand_res = res[k]
         cand_cost = float(costs[k])
         if local_optimization:
@@ -423,7 +474,7 @@ def ransac(
             best_res,
             best_cost,
             scorer,
-            lambda inl, model: model._refine(s[inl], d[inl], None),
+            lambda inl, model: model.refine_trusted(s[inl], d[inl], None),
             1,
         )
     try:

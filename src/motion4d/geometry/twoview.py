@@ -29,10 +29,11 @@ import numpy as np
 from motion4d._validate import check_points
 from motion4d.geometry.motion_models import (
     FailedEstimation,
-    _as_mask,
-    _check_pair,
-    _degenerate_pair,
-    _hartley_normalization,
+    as_mask,
+    check_pair,
+    degenerate_pair,
+    hartley_normalization,
+    hartley_normalized,
 )
 from motion4d.geometry.robust import RansacResult, ransac
 from motion4d.types import Camera, RigidMotion
@@ -88,7 +89,8 @@ class FundamentalModel:
     message = ""
 
     @classmethod
-    def _trusted(cls, matrix: np.ndarray) -> FundamentalModel:
+    def from_trusted(cls, matrix: np.ndarray) -> FundamentalModel:
+        """Wrap a solver's matrix (scaled to unit norm) without the rank-2 check."""
         obj = cls.__new__(cls)
         m = _normalise_f(np.array(matrix, dtype=np.float64))
         m.setflags(write=False)
@@ -133,7 +135,7 @@ class FundamentalModel:
             Falsy for degenerate data (repeated points, fewer than 8 points in
             general position, e.g. a planar scene seen from two views).
         """
-        s, d = _check_pair(src, dst, cls.min_samples, "a fundamental matrix")
+        s, d = check_pair(src, dst, cls.min_samples, "a fundamental matrix")
         w = None
         if weights is not None:
             w = np.asarray(weights, dtype=np.float64)
@@ -143,13 +145,10 @@ class FundamentalModel:
 
     @classmethod
     def _estimate(cls, src, dst, w):
-        msg = _degenerate_pair(src, dst, w, need_2d=True)
+        msg = degenerate_pair(src, dst, w, need_2d=True)
         if msg is not None:
             return FailedEstimation(msg)
-        t0 = _hartley_normalization(src)
-        t1 = _hartley_normalization(dst)
-        sn = src @ t0[:2, :2].T + t0[:2, 2]
-        dn = dst @ t1[:2, :2].T + t1[:2, 2]
+        sn, dn, t0, t1 = hartley_normalized(src, dst)
         a = _eight_point_rows(sn, dn)
         if w is not None:
             a = a * np.sqrt(w)[:, None]
@@ -166,18 +165,21 @@ class FundamentalModel:
             return FailedEstimation(f"degenerate data: {err}")
 
     @classmethod
-    def _prepare(cls, src: np.ndarray, dst: np.ndarray) -> _EightPointSubsets:
+    def sample_ok(cls, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        """(B,) mask of the (B, 8, 2) minimal samples worth fitting: all of them."""
+        return np.ones(len(src), dtype=bool)
+
+    @classmethod
+    def subset_fitter(cls, src: np.ndarray, dst: np.ndarray) -> _EightPointSubsets:
+        """Normalised eight-point moments of all points, for repeated subset fits."""
         return _EightPointSubsets(src, dst)
 
     @classmethod
-    def _fit_minimal_batch(cls, src, dst):
+    def fit_minimal_batch(cls, src, dst):
         """Normalized eight-point solutions of (B, 8, 2) samples (null vectors in numba)."""
         from motion4d.geometry._kernels import null_vectors
 
-        t0 = _hartley_normalization(src)
-        t1 = _hartley_normalization(dst)
-        sn = np.einsum("bij,bnj->bni", t0[:, :2, :2], src) + t0[:, None, :2, 2]
-        dn = np.einsum("bij,bnj->bni", t1[:, :2, :2], dst) + t1[:, None, :2, 2]
+        sn, dn, t0, t1 = hartley_normalized(src, dst)
         h, ok = null_vectors(np.ascontiguousarray(_eight_point_rows(sn, dn)), 1e-9)
         f = _enforce_rank2(h.reshape(-1, 3, 3))
         f = np.swapaxes(t1, -1, -2) @ f @ t0
@@ -186,11 +188,8 @@ class FundamentalModel:
 
     @classmethod
     def _fit_minimal_reference(cls, src, dst):
-        """Readable numpy reference of `_fit_minimal_batch` (batched SVD)."""
-        t0 = _hartley_normalization(src)
-        t1 = _hartley_normalization(dst)
-        sn = np.einsum("bij,bnj->bni", t0[:, :2, :2], src) + t0[:, None, :2, 2]
-        dn = np.einsum("bij,bnj->bni", t1[:, :2, :2], dst) + t1[:, None, :2, 2]
+        """Readable numpy reference of `fit_minimal_batch` (batched SVD)."""
+        sn, dn, t0, t1 = hartley_normalized(src, dst)
         a = _eight_point_rows(sn, dn)
         _, sv, vt = np.linalg.svd(a)
         ok = sv[:, 7] > 1e-9 * sv[:, 0]
@@ -200,7 +199,7 @@ class FundamentalModel:
         return f, ok & np.isfinite(f).all(axis=(1, 2))
 
     @classmethod
-    def _residuals_batch(cls, matrices, src, dst):
+    def residuals_batch(cls, matrices, src, dst):
         """Sampson distances (pixels) of (..., 3, 3) hypotheses -> (..., N) (numba kernel)."""
         from motion4d.geometry._kernels import sampson_sq
 
@@ -210,7 +209,7 @@ class FundamentalModel:
 
     @classmethod
     def _residuals_reference(cls, matrices, src, dst):
-        """Readable numpy reference of `_residuals_batch`."""
+        """Readable numpy reference of `residuals_batch`."""
         f = np.asarray(matrices)
         x0 = np.column_stack([src, np.ones(len(src))])
         x1 = np.column_stack([dst, np.ones(len(dst))])
@@ -236,8 +235,8 @@ class FundamentalModel:
         -------
         ndarray of shape (N,)
         """
-        s, d = _check_pair(src, dst, 0, "a fundamental matrix")
-        return self._residuals_batch(self.matrix, s, d)
+        s, d = check_pair(src, dst, 0, "a fundamental matrix")
+        return self.residuals_batch(self.matrix, s, d)
 
     def epipolar_lines(self, points: object, *, view: int = 0) -> np.ndarray:
         """Epipolar lines ``(a, b, c)`` (with ``a^2 + b^2 = 1``) in the other view.
@@ -262,11 +261,8 @@ class FundamentalModel:
             raise ValueError(f"view must be 0 or 1; got {view!r}")
         return lines / np.linalg.norm(lines[:, :2], axis=1, keepdims=True)
 
-    @classmethod
-    def _fit_fast(cls, src, dst):
-        return cls._estimate(src, dst, None)
-
-    def _refine(self, src, dst, w):
+    def refine_trusted(self, src, dst, w):
+        """Weighted normalised eight-point refit on trusted inliers."""
         return self._estimate(src, dst, w)
 
 
@@ -278,15 +274,14 @@ class _EightPointSubsets:
     """
 
     def __init__(self, src: np.ndarray, dst: np.ndarray) -> None:
-        self.t0 = _hartley_normalization(src)
-        self.t1 = _hartley_normalization(dst)
-        self.sn = np.ascontiguousarray(src @ self.t0[:2, :2].T + self.t0[:2, 2])
-        self.dn = np.ascontiguousarray(dst @ self.t1[:2, :2].T + self.t1[:2, 2])
+        sn, dn, self.t0, self.t1 = hartley_normalized(src, dst)
+        self.sn = np.ascontiguousarray(sn)
+        self.dn = np.ascontiguousarray(dn)
 
     def fit(self, select: np.ndarray, model: object = None):
         from motion4d.geometry._kernels import eight_point_normal_matrix
 
-        select = _as_mask(select, len(self.sn))
+        select = as_mask(select, len(self.sn))
         if select.sum() < 8:
             return FailedEstimation("fewer than 8 points")
         evals, evecs = np.linalg.eigh(eight_point_normal_matrix(self.sn, self.dn, select))
@@ -296,7 +291,7 @@ class _EightPointSubsets:
         f = _enforce_rank2(f)
         if not np.isfinite(f).all() or np.linalg.norm(f) == 0.0:
             return FailedEstimation("degenerate sample")
-        return FundamentalModel._trusted(f)
+        return FundamentalModel.from_trusted(f)
 
 
 def estimate_fundamental(
@@ -417,7 +412,7 @@ def recover_pose(E: object, x0: object, x1: object) -> tuple[RigidMotion, np.nda
     in_front : ndarray of shape (N,), bool
         Points triangulated in front of both cameras for that pose.
     """
-    a, b = _check_pair(x0, x1, 1, "recover_pose")
+    a, b = check_pair(x0, x1, 1, "recover_pose")
     p0 = np.hstack([np.eye(3), np.zeros((3, 1))])
     best = None
     for r, t in decompose_essential(E):
@@ -551,7 +546,7 @@ def _projection_matrices(projections: Sequence[object]) -> np.ndarray:
 def _triangulate(p: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Linear triangulation of (V, N, 2) points with (V, 3, 4) projections -> (N, 3)."""
     # Condition each view: normalise the points and premultiply P accordingly ([2]_ 12.2).
-    t = _hartley_normalization(x)
+    t = hartley_normalization(x)
     pn = t @ p
     xn = np.einsum("vij,vnj->vni", t[:, :2, :2], x) + t[:, None, :2, 2]
     rows0 = xn[..., 0:1] * pn[:, None, 2, :] - pn[:, None, 0, :]
@@ -606,7 +601,7 @@ def triangulate_midpoint(
     ndarray of shape (N, 3)
         World points; NaN rows where the rays are parallel.
     """
-    a, b = _check_pair(points0, points1, 1, "triangulate_midpoint")
+    a, b = check_pair(points0, points1, 1, "triangulate_midpoint")
     c0 = -(camera0.R.T @ camera0.t)
     c1 = -(camera1.R.T @ camera1.t)
     d0 = np.column_stack([a, np.ones(len(a))]) @ np.linalg.inv(camera0.K).T @ camera0.R

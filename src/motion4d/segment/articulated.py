@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg
 
-from motion4d.segment.subspace import _require_complete, measurement_matrix
+from motion4d.segment.subspace import measurement_matrix, require_complete
 from motion4d.types import Tracks
 
 __all__ = ["Articulation", "detect_articulation"]
@@ -99,7 +99,7 @@ def detect_articulation(
         On incomplete data, mismatched labels or unknown parts.
     """
     w = measurement_matrix(tracks)
-    _require_complete(w, "detect_articulation")
+    require_complete(w, "detect_articulation")
     lab = np.asarray(labels)
     if lab.shape != (w.shape[1],) or not np.issubdtype(lab.dtype, np.integer):
         raise ValueError(f"labels must be ({w.shape[1]},) integers; got {lab.shape} {lab.dtype}")

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from motion4d.segment.subspace import SegmentationResult, _prepare_complete, _spectral
+from motion4d.segment.subspace import SegmentationResult, prepare_complete, spectral_labels
 from motion4d.types import Tracks
 
 __all__ = ["local_subspace_affinity", "segment_lsa"]
@@ -108,11 +108,11 @@ def segment_lsa(
         raise ValueError(
             f"local_dim and num_neighbors must be >= 1; got {local_dim}, {num_neighbors}"
         )
-    w, k, gen = _prepare_complete(tracks, num_motions, "lsa", rng)
+    w, k, gen = prepare_complete(tracks, num_motions, "lsa", rng)
     n = w.shape[1]
     if k == 1:
         return SegmentationResult(np.zeros(n, dtype=np.int64), 1, "lsa")
     r = int(min(4 * k if rank is None else rank, *w.shape))
     a = local_subspace_affinity(w, rank=r, local_dim=local_dim, num_neighbors=num_neighbors)
-    labels, _ = _spectral(a, k, gen)
+    labels, _ = spectral_labels(a, k, gen)
     return SegmentationResult(labels, k, "lsa", affinity=a, rank=r)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from motion4d.segment.subspace import SegmentationResult, _prepare_complete
+from motion4d.segment.subspace import SegmentationResult, prepare_complete
 from motion4d.types import Tracks
 
 __all__ = ["segment_ransac"]
@@ -77,7 +77,7 @@ def segment_ransac(
         raise ValueError(f"subspace_dim and num_iter must be >= 1; got {subspace_dim}, {num_iter}")
     if threshold is not None and not (np.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold must be finite and > 0; got {threshold}")
-    w, k, gen = _prepare_complete(tracks, num_motions, "ransac", rng)
+    w, k, gen = prepare_complete(tracks, num_motions, "ransac", rng)
     n = w.shape[1]
     if k == 1:
         return SegmentationResult(np.zeros(n, dtype=np.int64), 1, "ransac")

@@ -32,10 +32,10 @@ from scipy import linalg
 
 from motion4d.segment.subspace import (
     SegmentationResult,
-    _prepare,
-    _spectral,
     complete_low_rank,
     eigengap_num_clusters,
+    prepare_tracks,
+    spectral_labels,
 )
 from motion4d.types import Tracks
 
@@ -292,7 +292,7 @@ def segment_ssc(
     ValueError
         If arguments are out of range (see also `measurement_matrix`).
     """
-    w, k = _prepare(tracks, num_motions)
+    w, k = prepare_tracks(tracks, num_motions)
     if not 0 < keep <= 1:
         raise ValueError(f"keep must be in (0, 1]; got {keep}")
     if not alpha > 0:
@@ -307,5 +307,5 @@ def segment_ssc(
         k = eigengap_num_clusters(a, max_clusters=max_motions)
     if k == 1:
         return SegmentationResult(np.zeros(n, dtype=np.int64), 1, "ssc", affinity=a)
-    labels, _ = _spectral(a, k, gen)
+    labels, _ = spectral_labels(a, k, gen)
     return SegmentationResult(labels, k, "ssc", affinity=a, info={"estimated_k": estimated})

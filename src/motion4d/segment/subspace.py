@@ -143,7 +143,8 @@ def _check_num_motions(num_motions: object, n: int, name: str = "num_motions") -
     return k
 
 
-def _require_complete(w: np.ndarray, method: str) -> None:
+def require_complete(w: np.ndarray, method: str) -> None:
+    """Raise ValueError when `w` has missing entries (`method` cannot fill them)."""
     missing = int((~np.isfinite(w)).sum())
     if missing:
         raise ValueError(
@@ -217,12 +218,13 @@ def spectral_clustering(
     if not np.isfinite(a).all() or (a < 0).any():
         raise ValueError("affinity must be finite and non-negative")
     k = _check_num_motions(num_clusters, a.shape[0], "num_clusters")
-    return _spectral(a, k, np.random.default_rng(rng), n_init)
+    return spectral_labels(a, k, np.random.default_rng(rng), n_init)
 
 
-def _spectral(
+def spectral_labels(
     a: np.ndarray, k: int, gen: np.random.Generator, n_init: int = 10
 ) -> tuple[np.ndarray, np.ndarray]:
+    """Spectral clustering of affinity `a` into `k` groups: labels and the embedding."""
     from sklearn.cluster import KMeans
     from threadpoolctl import threadpool_limits
 
@@ -335,21 +337,24 @@ def complete_low_rank(
     return np.where(obs, w, left @ right.T)
 
 
-def _prepare(tracks: Tracks | np.ndarray, num_motions: int | None) -> tuple[np.ndarray, int | None]:
+def prepare_tracks(
+    tracks: Tracks | np.ndarray, num_motions: int | None
+) -> tuple[np.ndarray, int | None]:
+    """Measurement matrix of `tracks` and the validated number of motions (None stays None)."""
     w = measurement_matrix(tracks)
     k = None if num_motions is None else _check_num_motions(num_motions, w.shape[1])
     return w, k
 
 
-def _prepare_complete(
+def prepare_complete(
     tracks: Tracks | np.ndarray,
     num_motions: int | None,
     method: str,
     rng: int | np.random.Generator | None,
 ) -> tuple[np.ndarray, int, np.random.Generator]:
     """Complete measurement matrix, number of motions (estimated when None) and generator."""
-    w, k = _prepare(tracks, num_motions)
-    _require_complete(w, method)
+    w, k = prepare_tracks(tracks, num_motions)
+    require_complete(w, method)
     gen = np.random.default_rng(rng)
     if k is None:
         k = estimate_num_motions(w, rng=gen)
@@ -379,7 +384,7 @@ def _rsim_fixed_k(
     bounds: dict[int, float] = {}
     for r in ranks:
         a = _rsim_affinity(v, r, power)
-        labels, vals = _spectral(a, k, gen)
+        labels, vals = spectral_labels(a, k, gen)
         gap = float(vals[k - 1] - vals[k]) if vals.size > k else 1.0
         value = ncut_value(a, labels) / max(gap, 1e-12)
         bounds[r] = value
@@ -445,7 +450,7 @@ def segment_rsim(
     ValueError, TypeError
         On invalid input (see `measurement_matrix`).
     """
-    w, k = _prepare(tracks, num_motions)
+    w, k = prepare_tracks(tracks, num_motions)
     gen = np.random.default_rng(rng)
     check = float(power)
     if not np.isfinite(check) or check <= 0:
@@ -661,7 +666,7 @@ def segment_sim(
     ValueError
         If trajectories are incomplete.
     """
-    w, k, gen = _prepare_complete(tracks, num_motions, "sim", rng)
+    w, k, gen = prepare_complete(tracks, num_motions, "sim", rng)
     n = w.shape[1]
     if k == 1:
         return SegmentationResult(np.zeros(n, dtype=np.int64), 1, "sim")
@@ -672,7 +677,7 @@ def segment_sim(
     v = v / np.where(norms > 1e-300, norms, 1.0)
     a = np.abs(v @ v.T) ** float(power)
     np.fill_diagonal(a, 0.0)
-    labels, _ = _spectral(a, k, gen)
+    labels, _ = spectral_labels(a, k, gen)
     return SegmentationResult(labels, k, "sim", affinity=a, rank=r)
 
 
@@ -704,7 +709,7 @@ def segment_kmeans(
     """
     from sklearn.cluster import KMeans
 
-    w, k, gen = _prepare_complete(tracks, num_motions, "kmeans", rng)
+    w, k, gen = prepare_complete(tracks, num_motions, "kmeans", rng)
     seed = int(gen.integers(0, 2**31 - 1))
     km = KMeans(n_clusters=k, n_init=10, random_state=seed).fit(w.T)
     return SegmentationResult(km.labels_.astype(np.int64), k, "kmeans")
@@ -742,7 +747,7 @@ def segment_costeira_kanade(
     """
     from motion4d.geometry.factorization import costeira_kanade
 
-    w, k, _ = _prepare_complete(tracks, num_motions, "costeira-kanade", rng)
+    w, k, _ = prepare_complete(tracks, num_motions, "costeira-kanade", rng)
     labels, q = costeira_kanade(w, k, rank=rank)
     r = int(min(4 * k if rank is None else rank, *w.shape))
     return SegmentationResult(labels, k, "costeira-kanade", affinity=q**2, rank=r)

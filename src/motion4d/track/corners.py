@@ -73,10 +73,13 @@ def structure_tensor(
         Window means of ``Ix^2``, ``Ix Iy`` and ``Iy^2`` (Sobel gradients).
     """
     img = check_image(image, "image", gray=True)
-    return _structure(img, _check_block_size(block_size))
+    return structure_components(img, _check_block_size(block_size))
 
 
-def _structure(img: np.ndarray, block_size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def structure_components(
+    img: np.ndarray, block_size: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Structure-tensor components (gxx, gxy, gyy) of a gray image, box window."""
     import cv2
 
     gx, gy = _gradients(img)
@@ -88,7 +91,8 @@ def _structure(img: np.ndarray, block_size: int) -> tuple[np.ndarray, np.ndarray
     return gxx, gxy, gyy
 
 
-def _min_eig(gxx: np.ndarray, gxy: np.ndarray, gyy: np.ndarray) -> np.ndarray:
+def min_eigenvalue(gxx: np.ndarray, gxy: np.ndarray, gyy: np.ndarray) -> np.ndarray:
+    """Smaller eigenvalue of the 2 x 2 structure tensors (Shi-Tomasi response), clipped at 0."""
     half_trace = 0.5 * (gxx + gyy)
     disc = np.sqrt(np.maximum(0.25 * (gxx - gyy) ** 2 + gxy * gxy, 0.0))
     return np.maximum(half_trace - disc, 0.0).astype(np.float32)
@@ -109,7 +113,7 @@ def min_eigenvalue_response(image: np.ndarray, *, block_size: int = 3) -> np.nda
     ndarray of shape (H, W), float32
         ``lambda_min`` of the window-averaged matrix, >= 0.
     """
-    return _min_eig(*structure_tensor(image, block_size=block_size))
+    return min_eigenvalue(*structure_tensor(image, block_size=block_size))
 
 
 def harris_response(image: np.ndarray, *, block_size: int = 3, k: float = 0.04) -> np.ndarray:
@@ -395,9 +399,9 @@ def _detect(
         for x, y in np.round(existing).astype(np.int64):
             cv2.circle(free, (int(x), int(y)), r, 0, -1)
         mask = free > 0
-    gxx, gxy, gyy = _structure(img, block_size)
+    gxx, gxy, gyy = structure_components(img, block_size)
     if method == "shi-tomasi":
-        resp = _min_eig(gxx, gxy, gyy)
+        resp = min_eigenvalue(gxx, gxy, gyy)
     else:
         resp = (gxx * gyy - gxy * gxy - np.float32(harris_k) * (gxx + gyy) ** 2).astype(np.float32)
     b = max(border, 1)

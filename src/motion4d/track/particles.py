@@ -385,7 +385,7 @@ class ParticleTracker:
         return np.where(den > 1e-12, out, 0.0)
 
     def _insert(self, img: np.ndarray) -> None:
-        from motion4d.track.corners import _min_eig, _structure
+        from motion4d.track.corners import min_eigenvalue, structure_components
 
         p = self.params
         s = int(p.spacing)
@@ -401,7 +401,7 @@ class ParticleTracker:
             occupied[cy[ok], cx[ok]] = True
         if occupied.all():
             return
-        resp = _min_eig(*_structure(img, 3))[: gh * s, : gw * s]
+        resp = min_eigenvalue(*structure_components(img, 3))[: gh * s, : gw * s]
         cells = resp.reshape(gh, s, gw, s).transpose(0, 2, 1, 3).reshape(gh, gw, s * s)
         best = np.argmax(cells, axis=2)
         strength = np.take_along_axis(cells, best[..., None], axis=2)[..., 0]
