@@ -3,7 +3,7 @@ import pytest
 
 import motion4d.cli.segment  # noqa: F401  (registers the command)
 from motion4d.cli import run
-from motion4d.io import read_image, write_image
+from motion4d.io import read_label_map, write_image
 from motion4d.segment.mask_metrics import evaluate_masks
 from motion4d.segment.video import VIDEO_METHODS
 from motion4d.synth import make_layered_sequence
@@ -32,9 +32,9 @@ def test_segment_writes_label_maps_and_overlay(clip, tmp_path, capsys):
     assert code == 0, capsys.readouterr().err
     names = sorted(p.name for p in out.iterdir())
     assert names == ["labels_00000.png", "labels_00001.png", "labels_00002.png", "overlay.mp4"]
-    labels = np.stack([np.rint(read_image(out / n) * 255).astype(np.int32) for n in names[:3]])
-    assert set(np.unique(labels)) <= {0, 1, 2, 3, 255}
-    assert evaluate_masks(seq.masks, np.where(labels == 255, -1, labels)).mean_iou > 0.6
+    labels = np.stack([read_label_map(out / n) for n in names[:3]])
+    assert set(np.unique(labels)) <= {-1, 0, 1, 2, 3}
+    assert evaluate_masks(seq.masks, labels).mean_iou > 0.6
     assert "wrote 3 label maps" in capsys.readouterr().out
 
 

@@ -100,9 +100,22 @@ def test_missing_property_and_truncated(tmp_path):
 @settings(max_examples=60, deadline=None)
 @given(st.binary(max_size=300))
 def test_random_bytes_rejected(tmp_path_factory, blob):
+    # "ply" then random bytes is never a valid Gaussian PLY (no header with end_header
+    # and the 3DGS properties): it must be refused with ValueError, nothing else
     p = tmp_path_factory.mktemp("ply") / "r.ply"
     p.write_bytes(b"ply\n" + blob)
-    try:
+    with pytest.raises(ValueError):
         read_gaussian_ply(p)
-    except ValueError:
-        pass
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.data())
+def test_truncated_file_rejected(tmp_path_factory, data):
+    # a valid file cut anywhere (header or body) is corrupt: ValueError, never a partial read
+    p = tmp_path_factory.mktemp("ply") / "t.ply"
+    write_gaussian_ply(p, _random(5, 3))
+    full = p.read_bytes()
+    cut = data.draw(st.integers(min_value=0, max_value=len(full) - 1))
+    p.write_bytes(full[:cut])
+    with pytest.raises(ValueError):
+        read_gaussian_ply(p)

@@ -73,10 +73,33 @@ def test_background_with_parallax_stays_background():
     assert np.mean([iou(m == 2, f) for m, f in zip(seq.masks, fg, strict=True)]) > 0.85
 
 
-@pytest.mark.parametrize("method", ["kmeans", "naive", "dominant", "layers-homography"])
-def test_every_method_runs(seq, method):
-    res = segment_video(seq.frames[:3], method=method, flows=seq.flows[:2], num_layers=2)
-    assert res.labels.shape == (3, 60, 80) and res.method == method
+@pytest.fixture(scope="module")
+def one_object():
+    """A textured background translating one way, one ellipse moving another (96 x 128)."""
+    h, w = 96, 128
+    layers = [
+        Layer("full", (w / 2, h / 2), (1, 1), velocity=(-1.5, 0.5), texture_seed=1),
+        Layer(
+            "ellipse", (0.45 * w, 0.5 * h), (0.2 * w, 0.2 * h), velocity=(2.0, 1.0), texture_seed=2
+        ),
+    ]
+    return make_layered_sequence(height=h, width=w, num_frames=3, layers=layers, rng=0)
+
+
+# Floors per method on `one_object` (measured: kmeans 0.92-1.0, layers-homography
+# 0.83-0.89, dominant 0.82, naive 0.64-0.66 per frame): every method finds the mover.
+@pytest.mark.parametrize(
+    ("method", "floor"),
+    [("kmeans", 0.85), ("naive", 0.55), ("dominant", 0.75), ("layers-homography", 0.75)],
+)
+def test_every_method_finds_the_moving_object(one_object, method, floor):
+    seq = one_object
+    res = segment_video(seq.frames, method=method, flows=seq.flows, num_layers=2)
+    assert res.labels.shape == seq.masks.shape and res.method == method
+    assert {0, 1} <= set(np.unique(res.labels)) <= {-1, 0, 1}  # background 0, the object 1
+    fg = foreground_mask(res.labels)
+    for t in range(len(seq.frames)):
+        assert iou(seq.masks[t] == 1, fg[t]) > floor, t
 
 
 # Known weakness of the default (k-means-initialised) graph cut: on these tiny 4-layer
@@ -124,7 +147,7 @@ def test_bad_input(seq):
         segment_video(seq.frames, flows=seq.flows, background_layers=0)
 
 
-def test_real_sequence_beats_chance():
+def test_real_sequence_at_benchmark_level():
     if not (DATA / "car-shadow" / "frames").is_dir():
         pytest.skip("DAVIS development sequences not available")
     from motion4d.io import read_image
@@ -133,5 +156,11 @@ def test_real_sequence_beats_chance():
     frames = [read_image(DATA / "car-shadow" / "frames" / f"{n}.jpg") for n in names]
     masks = [read_image(DATA / "car-shadow" / "masks" / f"{n}.png") > 0.5 for n in names]
     res = segment_video(frames, num_layers=2, max_side=214)
-    j = np.mean([iou(m, foreground_mask(lab)) for m, lab in zip(masks, res.labels, strict=True)])
-    assert j > 0.3
+    js = [iou(m, foreground_mask(lab)) for m, lab in zip(masks, res.labels, strict=True)]
+    naive = segment_video(frames, num_layers=2, max_side=214, method="naive")
+    js_naive = [iou(m, foreground_mask(lab)) for m, lab in zip(masks, naive.labels, strict=True)]
+    # measured: J 0.77-0.81 per frame (mean 0.79; the benchmark's DAVIS mean is 0.70), the
+    # naive baseline 0.62: the default reaches the benchmark level in every frame and never
+    # falls below the naive baseline (issue 12)
+    assert np.mean(js) > 0.7 and min(js) > 0.65
+    assert all(j > jn for j, jn in zip(js, js_naive, strict=True))

@@ -127,7 +127,7 @@ def _demo_trajectories() -> None:
 def _demo_segmentation(seq, out: Path) -> None:
     """Dense motion segmentation of the demo video by the `segment` command, scored."""
     from motion4d.cli.app import run
-    from motion4d.io import read_image
+    from motion4d.io import read_label_map
     from motion4d.segment.mask_metrics import evaluate_masks
     from motion4d.segment.video import VIDEO_METHODS
 
@@ -137,9 +137,9 @@ def _demo_segmentation(seq, out: Path) -> None:
     if run(argv) != 0:
         raise UserError(f"demo step failed: motion4d {' '.join(argv)}")
     seconds = time.perf_counter() - start
-    png = np.stack([read_image(seg_dir / f"labels_{t:05d}.png") for t in range(len(seq.frames))])
-    codes = np.rint(png * 255).astype(np.int32)  # read_image scales 8 bit to [0, 1]
-    labels = np.where(codes == 255, -1, codes)
+    labels = np.stack(
+        [read_label_map(seg_dir / f"labels_{t:05d}.png") for t in range(len(seq.frames))]
+    )
     score = evaluate_masks(seq.masks, labels)
     console.print(
         f"dense motion segmentation ({next(iter(VIDEO_METHODS))}, 4 layers, from the encoded "

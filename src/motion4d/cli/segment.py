@@ -9,8 +9,7 @@ import numpy as np
 import typer
 
 from motion4d.cli.app import UserError, app, check_output_dir, print_methods, progress_iter
-
-_UNLABELLED_PNG = 255
+from motion4d.io.labels import MAX_LABEL_LAYERS
 
 
 def _palette(num: int) -> np.ndarray:
@@ -102,14 +101,14 @@ def segment_command(
     check_output_dir(output)
     if layers is not None and layers < 1:
         raise UserError(f"--layers must be >= 1; got {layers}")
-    if layers is not None and layers > _UNLABELLED_PNG:
+    if layers is not None and layers > MAX_LABEL_LAYERS:
         raise UserError(
-            f"--layers must be at most {_UNLABELLED_PNG} (PNG label maps); got {layers}"
+            f"--layers must be at most {MAX_LABEL_LAYERS} (PNG label maps); got {layers}"
         )
     if max_side < 8:
         raise UserError(f"--max-side must be >= 8; got {max_side}")
 
-    from motion4d.io import VideoReader, VideoWriter, write_image
+    from motion4d.io import VideoReader, VideoWriter, encode_label_map, write_label_map
 
     reader = VideoReader(video)
     frames = list(progress_iter(reader, description="read"))
@@ -124,13 +123,11 @@ def segment_command(
         progress=lambda it: progress_iter(it, description="flow", total=len(frames) - 1),
     )
     labels = result.labels
-    if labels.max() >= _UNLABELLED_PNG:
-        raise UserError(f"{int(labels.max()) + 1} layers do not fit 8-bit label maps")
-    png = np.where(labels >= 0, labels, _UNLABELLED_PNG).astype(np.uint8)
+    encode_label_map(labels)  # fails before anything is written when the layers do not fit
     output.mkdir(exist_ok=True)
     with VideoWriter(output / "overlay.mp4", fps=reader.fps) as writer:
         for t in progress_iter(range(len(frames)), description="write", total=len(frames)):
-            write_image(output / f"labels_{t:05d}.png", png[t])
+            write_label_map(output / f"labels_{t:05d}.png", labels[t])
             writer.write(overlay_labels(frames[t], labels[t]))
     typer.echo(
         f"wrote {len(frames)} label maps ({result.num_layers} layers, method {name}) and "

@@ -19,6 +19,14 @@ from motion4d.io.hopkins import (
     read_trajectories,
 )
 from motion4d.io.image import fit_size, read_image, resize_images, write_image
+from motion4d.io.labels import (
+    MAX_LABEL_LAYERS,
+    UNLABELLED_CODE,
+    decode_label_map,
+    encode_label_map,
+    read_label_map,
+    write_label_map,
+)
 from motion4d.io.ply import GaussianPly, read_gaussian_ply, write_gaussian_ply
 from motion4d.io.scene import (
     SceneFrame,
@@ -31,6 +39,8 @@ from motion4d.io.scene import (
 from motion4d.io.video import VideoReader, VideoWriter, read_frames
 
 __all__ = [
+    "MAX_LABEL_LAYERS",
+    "UNLABELLED_CODE",
     "GaussianPly",
     "HopkinsSequence",
     "SceneFrame",
@@ -39,6 +49,8 @@ __all__ = [
     "VideoWriter",
     "atomic_path",
     "check_output_path",
+    "decode_label_map",
+    "encode_label_map",
     "find_trajectory_files",
     "find_transforms",
     "fit_size",
@@ -50,6 +62,7 @@ __all__ = [
     "read_hopkins",
     "read_image",
     "read_kitti_flow",
+    "read_label_map",
     "read_trajectories",
     "read_transforms",
     "resize_images",
@@ -58,5 +71,6 @@ __all__ = [
     "write_gaussian_ply",
     "write_image",
     "write_kitti_flow",
+    "write_label_map",
     "write_transforms",
 ]
