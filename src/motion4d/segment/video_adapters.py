@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from motion4d._validate import check_choice
 from motion4d.segment import temporal
 from motion4d.segment.motion_layers import (
     MotionLayers,
@@ -56,8 +57,7 @@ def graphcut_layers_labels(
     """
     from motion4d.segment.graphcut import refine_labels
 
-    if init not in ("layers", "kmeans"):
-        raise ValueError(f"init must be 'layers' or 'kmeans'; got {init!r}")
+    check_choice(init, ("layers", "kmeans"), "init")
 
     nt = len(frames)
     out = np.full(frames.shape[:3], -1, np.int32)
