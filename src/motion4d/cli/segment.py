@@ -9,7 +9,6 @@ import numpy as np
 import typer
 
 from motion4d.cli.app import UserError, app, check_output_dir, print_methods, progress_iter
-from motion4d.io.labels import MAX_LABEL_LAYERS
 
 
 def _palette(num: int) -> np.ndarray:
@@ -84,6 +83,7 @@ def segment_command(
     Writes one PNG label map per frame (labels_NNNNN.png: 0 = background,
     1..K-1 = objects, 255 = unlabelled) and overlay.mp4.
     """
+    from motion4d.io.labels import MAX_LABEL_LAYERS
     from motion4d.segment.video import VIDEO_METHODS, segment_video
 
     if list_methods:
