@@ -3,7 +3,7 @@ import pytest
 
 import motion4d.cli.segment  # noqa: F401  (registers the command)
 from motion4d.cli import run
-from motion4d.io import read_image, write_image
+from motion4d.io import read_label_map, write_image
 from motion4d.segment.mask_metrics import evaluate_masks
 from motion4d.segment.video import VIDEO_METHODS
 from motion4d.synth import make_layered_sequence
@@ -20,8 +20,9 @@ def clip(tmp_path_factory):
 
 def test_list_methods_default_first(capsys):
     assert run(["segment", "--list-methods"]) == 0
-    out = capsys.readouterr().out.split()
-    assert out == list(VIDEO_METHODS)
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [line.split()[0] for line in lines] == list(VIDEO_METHODS)
+    assert all(line.endswith(VIDEO_METHODS[line.split()[0]].summary) for line in lines)
 
 
 def test_segment_writes_label_maps_and_overlay(clip, tmp_path, capsys):
@@ -31,9 +32,9 @@ def test_segment_writes_label_maps_and_overlay(clip, tmp_path, capsys):
     assert code == 0, capsys.readouterr().err
     names = sorted(p.name for p in out.iterdir())
     assert names == ["labels_00000.png", "labels_00001.png", "labels_00002.png", "overlay.mp4"]
-    labels = np.stack([np.rint(read_image(out / n) * 255).astype(np.int32) for n in names[:3]])
-    assert set(np.unique(labels)) <= {0, 1, 2, 3, 255}
-    assert evaluate_masks(seq.masks, np.where(labels == 255, -1, labels)).mean_iou > 0.6
+    labels = np.stack([read_label_map(out / n) for n in names[:3]])
+    assert set(np.unique(labels)) <= {-1, 0, 1, 2, 3}
+    assert evaluate_masks(seq.masks, labels).mean_iou > 0.6
     assert "wrote 3 label maps" in capsys.readouterr().out
 
 
@@ -56,7 +57,7 @@ def test_bad_input_exit_2_without_output(clip, tmp_path, capsys):
     assert run(["segment", str(d), "-o", str(out), "--layers", "200"]) == 2
     assert "num_layers" in capsys.readouterr().err and not out.exists()
     assert run(["segment", str(d), "-o", str(out), "--method", "nope"]) == 2
-    assert "unknown method" in capsys.readouterr().err
+    assert "unknown video segmentation method" in capsys.readouterr().err
     assert run(["segment", str(d)]) == 2
     assert "--output" in capsys.readouterr().err
     assert run(["segment", str(tmp_path / "missing"), "-o", str(out)]) == 2

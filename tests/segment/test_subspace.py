@@ -5,15 +5,13 @@ from motion4d.segment import (
     METHODS,
     SegmentationResult,
     SubspaceSegmenter,
-    complete_low_rank,
-    eigengap_num_clusters,
     estimate_num_motions,
     misclassification_error,
-    ncut_value,
     segment_rsim,
     segment_tracks,
     spectral_clustering,
 )
+from motion4d.segment.subspace import complete_low_rank, eigengap_num_clusters, ncut_value
 from motion4d.synth.trajectories import make_multibody_trajectories
 from motion4d.types import Tracks
 
@@ -124,7 +122,7 @@ def test_bad_input_errors():
         segment_tracks(d.tracks, num_motions=21)
     with pytest.raises(ValueError, match="at least 2 trajectories"):
         segment_tracks(d.measurement[:, :1], num_motions=1)
-    with pytest.raises(ValueError, match="method must be one of"):
+    with pytest.raises(ValueError, match="unknown trajectory segmentation method 'nope'"):
         segment_tracks(d.tracks, method="nope")
     with pytest.raises(ValueError, match=r"\(2F, N\)"):
         segment_tracks(np.zeros((5, 10)))

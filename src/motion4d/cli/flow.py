@@ -15,6 +15,7 @@ from motion4d.cli.app import (
     check_output_dir,
     describe_range,
     open_video,
+    print_methods,
     progress_iter,
 )
 
@@ -24,10 +25,7 @@ _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".p
 def _method_or_fail(method: str | None) -> str:
     from motion4d.flow import METHODS
 
-    name = method or next(iter(METHODS))
-    if name not in METHODS:
-        raise UserError(f"unknown flow method {name!r}; choose one of: {', '.join(METHODS)}")
-    return name
+    return METHODS.resolve(method)
 
 
 def _flow_pair(image0: Path, image1: Path, output: Path, method: str, viz: Path | None) -> None:
@@ -109,8 +107,7 @@ def flow_command(
     from motion4d.flow import METHODS
 
     if list_methods:
-        for name in METHODS:
-            typer.echo(name)
+        print_methods(METHODS)
         return
     name = _method_or_fail(method)
     if not inputs:

@@ -93,9 +93,11 @@ def fit_motion_json(
     """
     import numpy as np
 
+    from motion4d._validate import check_choice
     from motion4d.geometry import get_model, ransac
 
     cls = get_model(model)
+    check_choice(robust, ("none", "ransac", "lo-ransac"), "--robust")
     if robust == "none":
         fitted = cls.estimate(src, dst)
         if not fitted:
@@ -103,7 +105,7 @@ def fit_motion_json(
         res = fitted.residuals(src, dst)
         inliers = np.arange(len(res))
         rmse = float(np.sqrt(np.mean(res**2)))
-    elif robust in ("ransac", "lo-ransac"):
+    else:
         result = ransac(
             src, dst, cls, threshold=threshold, local_optimization=robust == "lo-ransac", rng=seed
         )
@@ -112,8 +114,6 @@ def fit_motion_json(
         fitted = result.model
         inliers = result.inlier_indices
         rmse = result.rmse
-    else:
-        raise UserError(f"--robust must be one of none, ransac, lo-ransac; got {robust!r}")
     return {
         "model": model,
         "matrix": fitted.matrix.tolist(),

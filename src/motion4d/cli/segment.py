@@ -18,10 +18,9 @@ from motion4d.cli.app import (
     check_output_dir,
     describe_range,
     open_video,
+    print_methods,
     progress_iter,
 )
-
-_UNLABELLED_PNG = 255
 
 
 def _palette(num: int) -> np.ndarray:
@@ -105,24 +104,17 @@ def segment_command(
     Writes one PNG label map per frame (labels_NNNNN.png: 0 = background,
     1..K-1 = objects, 255 = unlabelled) and overlay.mp4.
     """
-    import numpy as np
-
+    from motion4d.io.labels import MAX_LABEL_LAYERS
     from motion4d.segment.video import VIDEO_METHODS, segment_video
 
     if list_methods:
-        for name in VIDEO_METHODS:
-            typer.echo(name)
+        print_methods(VIDEO_METHODS)
         return
-    name = method or next(iter(VIDEO_METHODS))
-    if name not in VIDEO_METHODS:
-        raise UserError(f"unknown method {name!r}; choose one of: {', '.join(VIDEO_METHODS)}")
+    name = VIDEO_METHODS.resolve(method)
     if flow_method is not None:
         from motion4d.flow import METHODS
 
-        if flow_method not in METHODS:
-            raise UserError(
-                f"unknown flow method {flow_method!r}; choose one of: {', '.join(METHODS)}"
-            )
+        METHODS.resolve(flow_method)
     if video is None:
         raise UserError("give a video file, an image folder or a glob pattern")
     if output is None:
@@ -130,14 +122,14 @@ def segment_command(
     check_output_dir(output)
     if layers is not None and layers < 1:
         raise UserError(f"--layers must be >= 1; got {layers}")
-    if layers is not None and layers > _UNLABELLED_PNG:
+    if layers is not None and layers > MAX_LABEL_LAYERS:
         raise UserError(
-            f"--layers must be at most {_UNLABELLED_PNG} (PNG label maps); got {layers}"
+            f"--layers must be at most {MAX_LABEL_LAYERS} (PNG label maps); got {layers}"
         )
     if max_side < 8:
         raise UserError(f"--max-side must be >= 8; got {max_side}")
 
-    from motion4d.io import VideoWriter, write_image
+    from motion4d.io import VideoWriter, encode_label_map, write_label_map
 
     reader = open_video(video, start, num_frames)
     frames = list(progress_iter(reader, description="read", total=reader.frame_count))
@@ -155,13 +147,11 @@ def segment_command(
         progress=lambda it: progress_iter(it, description="flow", total=len(frames) - 1),
     )
     labels = result.labels
-    if labels.max() >= _UNLABELLED_PNG:
-        raise UserError(f"{int(labels.max()) + 1} layers do not fit 8-bit label maps")
-    png = np.where(labels >= 0, labels, _UNLABELLED_PNG).astype(np.uint8)
+    encode_label_map(labels)  # fails before anything is written when the layers do not fit
     output.mkdir(exist_ok=True)
     with VideoWriter(output / "overlay.mp4", fps=reader.fps) as writer:
         for t in progress_iter(range(len(frames)), description="write", total=len(frames)):
-            write_image(output / f"labels_{t:05d}.png", png[t])
+            write_label_map(output / f"labels_{t:05d}.png", labels[t])
             writer.write(overlay_labels(frames[t], labels[t]))
     typer.echo(
         f"wrote {len(frames)} label maps ({result.num_layers} layers, method {name}) and "

@@ -1,8 +1,8 @@
 """Geometry: cameras, rotations, motion models, robust estimation, two-view, factorization, stereo.
 
 Everything is numpy float64. The 2D motion models (`TranslationModel` ...
-`HomographyModel`) and `FundamentalModel` share one protocol, so `ransac`,
-`lo_ransac` and `sequential_ransac` fit any of them.
+`HomographyModel`) and `FundamentalModel` implement one protocol, `RansacModel`, so
+`ransac`, `lo_ransac` and `sequential_ransac` fit any of them.
 """
 
 from motion4d.geometry.camera import (
@@ -69,7 +69,9 @@ from motion4d.geometry.rectify import (
 )
 from motion4d.geometry.robust import (
     MultiModelResult,
+    RansacModel,
     RansacResult,
+    SubsetFitter,
     adaptive_num_iterations,
     lo_ransac,
     ransac,
@@ -143,10 +145,12 @@ __all__ = [
     "MultiModelResult",
     "NonRigidFactorization",
     "ProjectiveFactorization",
+    "RansacModel",
     "RansacResult",
     "Rectification",
     "SGMParams",
     "SimilarityModel",
+    "SubsetFitter",
     "TranslationModel",
     "adaptive_num_iterations",
     "affine_factorization",

@@ -24,6 +24,14 @@ from motion4d.io.hopkins import (
     to_hopkins,
 )
 from motion4d.io.image import fit_size, read_image, resize_images, write_image
+from motion4d.io.labels import (
+    MAX_LABEL_LAYERS,
+    UNLABELLED_CODE,
+    decode_label_map,
+    encode_label_map,
+    read_label_map,
+    write_label_map,
+)
 from motion4d.io.ply import GaussianPly, read_gaussian_ply, write_gaussian_ply
 from motion4d.io.scene import (
     SceneFrame,
@@ -37,6 +45,8 @@ from motion4d.io.tracks import complete_tracks, load_tracks, save_tracks
 from motion4d.io.video import VideoReader, VideoWriter, read_frames
 
 __all__ = [
+    "MAX_LABEL_LAYERS",
+    "UNLABELLED_CODE",
     "GaussianPly",
     "HopkinsSequence",
     "SceneFrame",
@@ -46,6 +56,8 @@ __all__ = [
     "atomic_path",
     "check_output_path",
     "complete_tracks",
+    "decode_label_map",
+    "encode_label_map",
     "find_trajectory_files",
     "find_transforms",
     "fit_size",
@@ -61,6 +73,7 @@ __all__ = [
     "read_hopkins",
     "read_image",
     "read_kitti_flow",
+    "read_label_map",
     "read_pfm",
     "read_trajectories",
     "read_transforms",
@@ -73,6 +86,7 @@ __all__ = [
     "write_gaussian_ply",
     "write_image",
     "write_kitti_flow",
+    "write_label_map",
     "write_pfm",
     "write_transforms",
 ]

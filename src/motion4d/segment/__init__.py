@@ -1,47 +1,25 @@
 """Motion segmentation: of feature trajectories, and of every pixel of a video.
 
 Trajectories: `segment_tracks` runs any method of the `METHODS` registry (the default,
-``"ssc"``, Sparse Subspace Clustering, first: the most accurate here on Hopkins
-155 with or without the number of motions given; see `motion4d.segment.ssc`) on
-`Tracks` or a 2F x N measurement matrix;
-`misclassification_error` scores a result against ground truth with the best
-(Hungarian) matching of clusters to groups.
+``"ssc"``, Sparse Subspace Clustering, first) on `Tracks` or a 2F x N measurement matrix;
+`misclassification_error` scores a result against ground truth with the best (Hungarian)
+matching of clusters to groups.
 
-Dense video: `segment_video` runs any method of `VIDEO_METHODS` (default
-``"graphcut"``: Potts alpha-expansion over motion, colour and temporal costs) on a
-list of frames; `evaluate_masks` scores label maps (IoU with Hungarian matching,
-boundary F-measure, labelled fraction).
+Dense video: `segment_video` runs any method of `VIDEO_METHODS` (default ``"graphcut"``:
+Potts alpha-expansion over motion, colour and temporal costs) on a list of frames;
+`evaluate_masks` scores label maps (IoU with Hungarian matching, boundary F-measure,
+labelled fraction).
+
+Internals (cost terms, affinities, the default pipeline's steps) stay in their modules:
+`motion4d.segment.graphcut`, `.ssc`, `.subspace`, `.video_graphcut`, ...
 """
 
-from __future__ import annotations
-
-from collections.abc import Callable
-
-import numpy as np
-
 from motion4d.segment.articulated import Articulation, detect_articulation
-from motion4d.segment.dominant import (
-    DOMINANT_MODELS,
-    DominantMotions,
-    dense_assignment,
-    dominant_motions,
-    photometric_residuals,
-)
-from motion4d.segment.flow_cluster import flow_features, kmeans_flow, mean_shift_flow
-from motion4d.segment.graphcut import (
-    ExpansionResult,
-    PairwiseWeights,
-    alpha_expansion,
-    color_data_cost,
-    contrast_weights,
-    gmm_color_cost,
-    grabcut_weights,
-    motion_data_cost,
-    potts_energy,
-    refine_labels,
-    temporal_data_cost,
-)
-from motion4d.segment.lsa import local_subspace_affinity, segment_lsa
+from motion4d.segment.dominant import DOMINANT_MODELS, DominantMotions, dominant_motions
+from motion4d.segment.flow_cluster import kmeans_flow, mean_shift_flow
+from motion4d.segment.graphcut import ExpansionResult, alpha_expansion, refine_labels
+from motion4d.segment.layer_naming import select_objects
+from motion4d.segment.lsa import segment_lsa
 from motion4d.segment.mask_metrics import (
     UNLABELLED,
     MaskScores,
@@ -54,45 +32,24 @@ from motion4d.segment.mask_metrics import (
     match_layers,
 )
 from motion4d.segment.metrics import best_match_labels, confusion_matrix, misclassification_error
-from motion4d.segment.motion_layers import (
-    LAYER_MODELS,
-    MotionLayers,
-    assign_to_motions,
-    fit_affine_flow,
-    fit_homography_flow,
-    fit_patch_affines,
-    motion_layers,
-    motion_residuals,
-    predicted_flow,
-)
-from motion4d.segment.ncut import ncut_frames, ncut_value_sparse, spatiotemporal_affinity
+from motion4d.segment.motion_layers import LAYER_MODELS, MotionLayers, motion_layers
+from motion4d.segment.ncut import ncut_frames
 from motion4d.segment.ransac import segment_ransac
-from motion4d.segment.sprites import SpriteModel, compose_sprites, fit_sprites, layer_transforms
-from motion4d.segment.ssc import segment_ssc, ssc_affinity, ssc_coefficients
+from motion4d.segment.sprites import SpriteModel, compose_sprites, fit_sprites
+from motion4d.segment.ssc import segment_ssc
 from motion4d.segment.subspace import (
     SegmentationResult,
-    complete_low_rank,
-    eigengap_num_clusters,
     estimate_num_motions,
     measurement_matrix,
-    ncut_value,
     segment_costeira_kanade,
     segment_kmeans,
     segment_rsim,
     segment_sim,
     spectral_clustering,
 )
-from motion4d.segment.temporal import match_to_previous, propagate_labels, relabel_video
-from motion4d.segment.video import (
-    VIDEO_METHODS,
-    VideoMethod,
-    VideoSegmentation,
-    backward_flow_from_forward,
-    estimate_video_flows,
-    segment_video,
-    select_objects,
-)
-from motion4d.types import Tracks
+from motion4d.segment.temporal import relabel_video
+from motion4d.segment.trajectories import METHODS, SubspaceSegmenter, segment_tracks
+from motion4d.segment.video import VIDEO_METHODS, VideoSegmentation, segment_video
 
 __all__ = [
     "DOMINANT_MODELS",
@@ -105,58 +62,31 @@ __all__ = [
     "ExpansionResult",
     "MaskScores",
     "MotionLayers",
-    "PairwiseWeights",
     "SegmentationResult",
     "SpriteModel",
     "SubspaceSegmenter",
-    "VideoMethod",
     "VideoSegmentation",
     "alpha_expansion",
-    "assign_to_motions",
-    "backward_flow_from_forward",
     "best_match_labels",
     "boundary_f_measure",
-    "color_data_cost",
-    "complete_low_rank",
     "compose_sprites",
     "confusion_matrix",
-    "contrast_weights",
-    "dense_assignment",
     "detect_articulation",
     "dominant_motions",
-    "eigengap_num_clusters",
     "estimate_num_motions",
-    "estimate_video_flows",
     "evaluate_masks",
-    "fit_affine_flow",
-    "fit_homography_flow",
-    "fit_patch_affines",
     "fit_sprites",
-    "flow_features",
     "foreground_mask",
-    "gmm_color_cost",
-    "grabcut_weights",
     "iou",
     "iou_matrix",
     "kmeans_flow",
     "labelled_fraction",
-    "layer_transforms",
-    "local_subspace_affinity",
     "match_layers",
-    "match_to_previous",
     "mean_shift_flow",
     "measurement_matrix",
     "misclassification_error",
-    "motion_data_cost",
     "motion_layers",
-    "motion_residuals",
     "ncut_frames",
-    "ncut_value",
-    "ncut_value_sparse",
-    "photometric_residuals",
-    "potts_energy",
-    "predicted_flow",
-    "propagate_labels",
     "refine_labels",
     "relabel_video",
     "segment_costeira_kanade",
@@ -169,113 +99,5 @@ __all__ = [
     "segment_tracks",
     "segment_video",
     "select_objects",
-    "spatiotemporal_affinity",
     "spectral_clustering",
-    "ssc_affinity",
-    "ssc_coefficients",
-    "temporal_data_cost",
 ]
-
-#: Trajectory segmentation methods by name, the default first. Each is called as
-#: ``fn(tracks, num_motions=None, *, rng=None, **options) -> SegmentationResult``.
-METHODS: dict[str, Callable[..., SegmentationResult]] = {
-    "ssc": segment_ssc,
-    "rsim": segment_rsim,
-    "lsa": segment_lsa,
-    "ransac": segment_ransac,
-    "sim": segment_sim,
-    "costeira-kanade": segment_costeira_kanade,
-    "kmeans": segment_kmeans,
-}
-
-
-def segment_tracks(
-    tracks: Tracks | np.ndarray,
-    *,
-    num_motions: int | None = None,
-    method: str = "ssc",
-    rng: int | np.random.Generator | None = None,
-    **options: object,
-) -> SegmentationResult:
-    """Group trajectories into independently moving objects.
-
-    Parameters
-    ----------
-    tracks : Tracks or ndarray of shape (2F, N)
-        Trajectories or their measurement matrix (NaN where missing; ``"ssc"``
-        and ``"rsim"`` accept missing entries, filled by a low-rank completion).
-    num_motions : int or None
-        Number of motions; estimated from the data when None.
-    method : str, default "ssc"
-        A key of `METHODS`.
-    rng : int, Generator or None
-        Random source of the method.
-    **options
-        Keyword options of the method's function.
-
-    Returns
-    -------
-    SegmentationResult
-
-    Raises
-    ------
-    ValueError
-        If `method` is unknown, or on invalid input.
-    """
-    return (
-        SubspaceSegmenter(method=method, num_motions=num_motions, rng=rng, **options)
-        .fit(tracks)
-        .result_
-    )
-
-
-class SubspaceSegmenter:
-    """Estimator wrapper around the `METHODS` registry (scikit-learn style).
-
-    Parameters
-    ----------
-    method : str, default "ssc"
-        A key of `METHODS`.
-    num_motions : int or None
-        Number of motions; estimated when None.
-    rng : int, Generator or None
-        Random source.
-    **options
-        Keyword options of the method.
-
-    Attributes
-    ----------
-    labels_ : ndarray of shape (N,)
-        Motion of each trajectory after `fit`.
-    affinity_ : ndarray of shape (N, N) or None
-    num_motions_ : int
-    result_ : SegmentationResult
-    """
-
-    def __init__(
-        self,
-        *,
-        method: str = "ssc",
-        num_motions: int | None = None,
-        rng: int | np.random.Generator | None = None,
-        **options: object,
-    ) -> None:
-        self.method = method
-        self.num_motions = num_motions
-        self.rng = rng
-        self.options = options
-
-    def fit(self, tracks: Tracks | np.ndarray) -> SubspaceSegmenter:
-        """Segment `tracks`; returns self."""
-        if self.method not in METHODS:
-            raise ValueError(f"method must be one of {list(METHODS)}; got {self.method!r}")
-        from threadpoolctl import threadpool_limits
-
-        # the problems are small: BLAS threads only add overhead and contention
-        with threadpool_limits(limits=1):
-            res = METHODS[self.method](tracks, self.num_motions, rng=self.rng, **self.options)
-        self.result_ = res
-        self.labels_ = res.labels
-        self.affinity_ = res.affinity
-        self.num_motions_ = res.num_motions
-        return self
