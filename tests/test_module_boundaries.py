@@ -26,14 +26,8 @@ from pathlib import Path
 SRC = Path(__file__).resolve().parents[1] / "src"
 PACKAGE_INTERNALS = {"motion4d._validate", "motion4d._registry"}
 
-# TODO(issue 11): these files are being rewritten on other branches (fourd/, cli/fourd.py,
-# track/klt.py, track/tracks_io.py, io/hopkins.py); the integrator clears these crossings.
-ALLOWED: set[tuple[str, str]] = {
-    ("motion4d.track.klt", "motion4d.track.corners._detect"),
-    ("motion4d.track.matching", "motion4d.track.klt._history_to_tracks"),
-    ("motion4d.track.particles", "motion4d.track.klt._Pyramid"),
-    ("motion4d.track.particles", "motion4d.track.klt._history_to_tracks"),
-}
+# Crossings tolerated for a while, each with the issue that removes it (none today).
+ALLOWED: set[tuple[str, str]] = set()
 
 
 def _private(name: str) -> bool:

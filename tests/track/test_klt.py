@@ -7,7 +7,7 @@ from motion4d.synth.tracks2d import layered_ground_truth
 from motion4d.track import KLTParams, KLTTracker, track_klt
 from motion4d.track import _klt_kernels as kernels
 from motion4d.track._klt_reference import affine_reference, translation_reference
-from motion4d.track.klt import _Pyramid
+from motion4d.track.klt import ImagePyramid
 
 
 def _levels(pyr):
@@ -40,7 +40,7 @@ def test_translation_kernel_matches_reference(texture_pair, bias):
     img0, img1 = texture_pair
     if bias:
         img1 = img1 + np.float32(0.1)  # a brightness offset, estimated with the motion
-    p0, p1 = _Pyramid(img0, 3, 7), _Pyramid(img1, 3, 7)
+    p0, p1 = ImagePyramid(img0, 3, 7), ImagePyramid(img1, 3, 7)
     pts = np.array([[30.2, 20.7], [45.0, 33.3], [60.6, 40.1]])
     out = np.empty_like(pts)
     st = np.empty(3, np.int8)
@@ -60,7 +60,7 @@ def test_translation_kernel_matches_reference(texture_pair, bias):
 
 def test_affine_kernel_matches_reference(texture_pair):
     img0, img1 = texture_pair
-    p0, p1 = _Pyramid(img0, 1, 7), _Pyramid(img1, 1, 7)
+    p0, p1 = ImagePyramid(img0, 1, 7), ImagePyramid(img1, 1, 7)
     h, w = img0.shape
     pts = np.array([[40.3, 30.6]])
     half = 6

@@ -358,7 +358,7 @@ def detect_corners(
     if existing is None:
         existing = np.zeros((0, 2))
     existing = np.asarray(existing, dtype=np.float64).reshape(-1, 2)
-    return _detect(
+    return detect_validated(
         img,
         int(max_corners),
         float(quality_level),
@@ -373,7 +373,7 @@ def detect_corners(
     )
 
 
-def _detect(
+def detect_validated(
     img: np.ndarray,
     max_corners: int,
     quality_level: float,
@@ -386,7 +386,12 @@ def _detect(
     border: int,
     subpixel: bool,
 ) -> np.ndarray:
-    """Validated-input detector (used by the trackers)."""
+    """`detect_corners` on inputs already validated (the trackers' per-frame call).
+
+    Parameters are those of `detect_corners`, positional, in its order; `existing` holds the
+    (M, 2) points already tracked (no new corner closer than `min_distance` to them) and
+    `border` the margin kept free of corners. Returns the (N, 2) corners, float32.
+    """
     if len(existing) and min_distance > 0:
         import cv2
 

@@ -59,7 +59,7 @@ import numpy as np
 
 from motion4d.track import _klt_kernels as _k
 from motion4d.track._common import StreamingTracker, feed_frames, resolve_params
-from motion4d.track.corners import CORNER_METHODS, _detect
+from motion4d.track.corners import CORNER_METHODS, detect_validated
 from motion4d.types import Tracks
 
 __all__ = ["STATUS_NAMES", "KLTParams", "KLTTracker", "track_klt"]
@@ -196,7 +196,7 @@ class KLTParams:
             )
 
 
-class _Pyramid:
+class ImagePyramid:
     """Gaussian pyramid (``cv2.pyrDown``) packed in one flat buffer.
 
     Level ``L`` starts at ``offsets[L]`` and has shape ``(heights[L], widths[L])``;
@@ -287,7 +287,7 @@ def _run_split(kernel, n: int, num_threads: int | None, shared: tuple, per_point
         f.result()
 
 
-def _lk(prev: _Pyramid, cur: _Pyramid, points: np.ndarray, guess: np.ndarray, p: KLTParams):
+def _lk(prev: ImagePyramid, cur: ImagePyramid, points: np.ndarray, guess: np.ndarray, p: KLTParams):
     n = len(points)
     out = np.empty_like(points)
     status = np.empty(n, np.int8)
@@ -309,7 +309,7 @@ def _lk(prev: _Pyramid, cur: _Pyramid, points: np.ndarray, guess: np.ndarray, p:
     return out, status, eig
 
 
-def _sample_windows(pyr: _Pyramid, points: np.ndarray, half: int):
+def _sample_windows(pyr: ImagePyramid, points: np.ndarray, half: int):
     """Normalised windows at `points` of level 0: (templates, gx, gy, Hessians, spread)."""
     m = len(points)
     npix = (2 * half + 1) ** 2
@@ -424,7 +424,7 @@ class KLTTracker(StreamingTracker):
         super().__init__()
         self.params = resolve_params(params, KLTParams, options, "KLT")
         self.lost_counts = {name: 0 for code, name in STATUS_NAMES.items() if code}
-        self._prev: _Pyramid | None = None
+        self._prev: ImagePyramid | None = None
         self._f = _Features.empty(self._npix())
         self.reseeded = 0
 
@@ -465,7 +465,7 @@ class KLTTracker(StreamingTracker):
         """
         img = self._check_next(frame)
         p = self.params
-        cur = _Pyramid(np.ascontiguousarray(img), p.num_levels, p.window_size)
+        cur = ImagePyramid(np.ascontiguousarray(img), p.num_levels, p.window_size)
         if self._prev is not None and len(self._f):
             self._track(self._prev, cur)
         if self.num_frames == 0 or (p.detect_interval and self.num_frames % p.detect_interval == 0):
@@ -481,7 +481,7 @@ class KLTTracker(StreamingTracker):
             self.lost_counts[STATUS_NAMES[int(code)]] += int(np.count_nonzero(status == code))
         self._f = self._f.take(keep)
 
-    def _track(self, prev: _Pyramid, cur: _Pyramid) -> None:
+    def _track(self, prev: ImagePyramid, cur: ImagePyramid) -> None:
         p = self.params
         f = self._f
         old = f.pos.copy()
@@ -517,7 +517,7 @@ class KLTTracker(StreamingTracker):
         self._drop(status == _k.TRACKED, status)
 
     def _reseed(
-        self, prev: _Pyramid, cur: _Pyramid, old: np.ndarray, status: np.ndarray, sigma2: float
+        self, prev: ImagePyramid, cur: ImagePyramid, old: np.ndarray, status: np.ndarray, sigma2: float
     ) -> None:
         """Give features the affine check rejected a new template where the step is sound.
 
@@ -553,13 +553,13 @@ class KLTTracker(StreamingTracker):
         status[rows] = _k.TRACKED
         self.reseeded += m
 
-    def _replenish(self, cur: _Pyramid) -> None:
+    def _replenish(self, cur: ImagePyramid) -> None:
         p = self.params
         room = p.max_features - len(self._f)
         if room <= 0:
             return
         half = max(p.window_size, p.affine_window_size) // 2
-        corners = _detect(
+        corners = detect_validated(
             cur.level0,
             room,
             p.quality_level,

@@ -300,10 +300,10 @@ class ParticleTracker(StreamingTracker):
     def _refine(self, img: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Image data term: translation LK of each particle's window, from the flow's guess."""
         from motion4d.track import _klt_kernels as kern
-        from motion4d.track.klt import _Pyramid
+        from motion4d.track.klt import ImagePyramid
 
-        prev = _Pyramid(np.ascontiguousarray(self._prev), 1, 3)
-        cur = _Pyramid(np.ascontiguousarray(img), 1, 3)
+        prev = ImagePyramid(np.ascontiguousarray(self._prev), 1, 3)
+        cur = ImagePyramid(np.ascontiguousarray(img), 1, 3)
         pts = np.ascontiguousarray(self._pos)
         out = np.empty_like(pts)
         status = np.empty(len(pts), np.int8)
