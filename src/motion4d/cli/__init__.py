@@ -10,6 +10,7 @@ from motion4d.cli import fourd as _fourd  # noqa: F401
 from motion4d.cli import geometry as _geometry  # noqa: F401
 from motion4d.cli import segment as _segment  # noqa: F401
 from motion4d.cli import segment_tracks as _segment_tracks  # noqa: F401
+from motion4d.cli import sfm as _sfm  # noqa: F401
 from motion4d.cli import track as _track  # noqa: F401
 from motion4d.cli.app import app, run
 

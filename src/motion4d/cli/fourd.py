@@ -68,13 +68,35 @@ def _init_points(split, images, *, per_view: int, seed: int):
     return points_from_depth(cams, depths, images, per_view=per_view, rng=seed)
 
 
+def _sparse_points(split, *, max_points: int):
+    """SfM points named by the transforms file's ``ply_file_path`` (nerfstudio), colours in [0, 1]."""
+    import numpy as np
+
+    from motion4d.io.ply import read_point_ply
+
+    xyz, rgb = read_point_ply(split.path.parent / split.meta["ply_file_path"])
+    if len(xyz) < 4:
+        return None
+    if len(xyz) > max_points:
+        keep = np.random.default_rng(0).choice(len(xyz), max_points, replace=False)
+        xyz, rgb = xyz[keep], rgb[keep] if rgb is not None else None
+    colors = rgb.astype(np.float32) / 255.0 if rgb is not None else None
+    return xyz.astype(np.float32), colors
+
+
 @app.command("fit4d")
 def fit4d(
     scene_dir: Annotated[Path, typer.Argument(help="Scene folder with transforms_train.json.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder for the model.")],
     model: Annotated[str, typer.Option("--model", help="Model type (static).")] = "static",
     iters: Annotated[int, typer.Option("--iters", help="Optimisation steps.")] = 2000,
-    init: Annotated[str, typer.Option("--init", help="auto, depth or random.")] = "auto",
+    init: Annotated[
+        str,
+        typer.Option(
+            "--init",
+            help="auto (depth maps, else the SfM points of ply_file_path, else random), depth or random.",
+        ),
+    ] = "auto",
     num_init: Annotated[int, typer.Option("--num-init", help="Initial Gaussians.")] = 20000,
     seed: Annotated[int, typer.Option("--seed")] = 0,
 ) -> None:
@@ -107,6 +129,8 @@ def fit4d(
         pc = _init_points(split, images, per_view=max(num_init // len(cams), 1), seed=seed)
         if pc is None and init == "depth":
             raise UserError("--init depth needs depth_file_path for every training frame")
+    if pc is None and init == "auto" and isinstance(split.meta.get("ply_file_path"), str):
+        pc = _sparse_points(split, max_points=num_init)
     if pc is not None:
         gauss = Gaussians.from_points(*pc, rng=seed)
     else:

@@ -24,7 +24,13 @@ import numpy as np
 
 from motion4d.io.atomic import atomic_path
 
-__all__ = ["GaussianPly", "read_gaussian_ply", "write_gaussian_ply"]
+__all__ = [
+    "GaussianPly",
+    "read_gaussian_ply",
+    "read_point_ply",
+    "write_gaussian_ply",
+    "write_point_ply",
+]
 
 _PLY_TYPES = {
     "char": "i1",
@@ -147,16 +153,8 @@ def write_gaussian_ply(path: str | os.PathLike[str], gaussians: GaussianPly) -> 
         tmp.write_bytes(header.encode("ascii") + np.ascontiguousarray(cols).tobytes())
 
 
-def read_gaussian_ply(path: str | os.PathLike[str]) -> GaussianPly:
-    """Read a 3DGS PLY file (binary little/big endian or ASCII).
-
-    Raises
-    ------
-    FileNotFoundError
-        If the file does not exist.
-    ValueError
-        If it is not a PLY file, lacks a required property, or its body is truncated.
-    """
+def _read_vertex_table(path: str | os.PathLike[str]) -> tuple[Path, dict[str, np.ndarray], int]:
+    """Parse a PLY file's first element (``vertex``): (path, column by name, count)."""
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"no such PLY file: {str(p)!r}")
@@ -206,19 +204,6 @@ def read_gaussian_ply(path: str | os.PathLike[str]) -> GaussianPly:
     names = [nm for nm, _ in props]
     if len(set(names)) != len(names):
         raise ValueError(f"{str(p)!r}: duplicate PLY property names")
-    rest_names = sorted(
-        (nm for nm in names if nm.startswith("f_rest_")),
-        key=lambda s: int(s[7:]) if s[7:].isdigit() else -1,
-    )
-    k3 = len(rest_names)
-    if k3 % 3 or k3 // 3 not in (0, 3, 8, 15) or rest_names != [f"f_rest_{i}" for i in range(k3)]:
-        raise ValueError(
-            f"{str(p)!r}: f_rest_* properties must be f_rest_0..f_rest_(3K-1), K in 0, 3, 8, 15"
-        )
-    required = [nm for nm in _names(k3 // 3) if nm not in ("nx", "ny", "nz")]
-    missing = [nm for nm in required if nm not in names]
-    if missing:
-        raise ValueError(f"{str(p)!r}: PLY is missing the properties {', '.join(missing)}")
     if fmt == "ascii":
         try:
             flat = np.array(body.decode("ascii").split()[: n * len(props)], dtype=np.float64)
@@ -237,6 +222,34 @@ def read_gaussian_ply(path: str | os.PathLike[str]) -> GaussianPly:
             )
         rec = np.frombuffer(body, dtype=dtype, count=n)
         table = {nm: rec[nm] for nm in names}
+    return p, table, n
+
+
+def read_gaussian_ply(path: str | os.PathLike[str]) -> GaussianPly:
+    """Read a 3DGS PLY file (binary little/big endian or ASCII).
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ValueError
+        If it is not a PLY file, lacks a required property, or its body is truncated.
+    """
+    p, table, n = _read_vertex_table(path)
+    names = list(table)
+    rest_names = sorted(
+        (nm for nm in names if nm.startswith("f_rest_")),
+        key=lambda s: int(s[7:]) if s[7:].isdigit() else -1,
+    )
+    k3 = len(rest_names)
+    if k3 % 3 or k3 // 3 not in (0, 3, 8, 15) or rest_names != [f"f_rest_{i}" for i in range(k3)]:
+        raise ValueError(
+            f"{str(p)!r}: f_rest_* properties must be f_rest_0..f_rest_(3K-1), K in 0, 3, 8, 15"
+        )
+    required = [nm for nm in _names(k3 // 3) if nm not in ("nx", "ny", "nz")]
+    missing = [nm for nm in required if nm not in names]
+    if missing:
+        raise ValueError(f"{str(p)!r}: PLY is missing the properties {', '.join(missing)}")
     col = lambda *ks: np.stack([np.asarray(table[k], np.float32) for k in ks], axis=1)  # noqa: E731
     k = k3 // 3
     rest = col(*rest_names).reshape(n, 3, k).transpose(0, 2, 1) if k else np.zeros((n, 0, 3))
@@ -252,3 +265,82 @@ def read_gaussian_ply(path: str | os.PathLike[str]) -> GaussianPly:
         if not np.isfinite(getattr(out, name)).all():
             raise ValueError(f"{str(p)!r}: PLY property {name} holds NaN or infinite values")
     return out
+
+
+def write_point_ply(
+    path: str | os.PathLike[str], points: np.ndarray, colors: np.ndarray | None = None
+) -> None:
+    """Write a coloured point cloud as a binary PLY file, atomically.
+
+    The layout (``x y z`` float, ``red green blue`` uchar) is the one COLMAP, MeshLab
+    and nerfstudio's ``ply_file_path`` initialisation read.
+
+    Parameters
+    ----------
+    path : path-like
+    points : ndarray of shape (N, 3)
+        Finite coordinates.
+    colors : ndarray of shape (N, 3), optional
+        uint8, or float in [0, 1]; grey when omitted.
+
+    Raises
+    ------
+    ValueError
+        If the shapes disagree or a coordinate is not finite.
+    """
+    xyz = np.asarray(points, dtype=np.float64)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3); got {xyz.shape}")
+    if not np.isfinite(xyz).all():
+        raise ValueError("points must be finite; got NaN or infinite coordinates")
+    n = xyz.shape[0]
+    if colors is None:
+        rgb = np.full((n, 3), 128, np.uint8)
+    else:
+        c = np.asarray(colors)
+        if c.shape != (n, 3):
+            raise ValueError(f"colors must have shape ({n}, 3) like points; got {c.shape}")
+        rgb = c if c.dtype == np.uint8 else np.clip(np.rint(c * 255.0), 0, 255).astype(np.uint8)
+    rec = np.empty(
+        n, dtype=[(k, "<f4") for k in "xyz"] + [(k, "u1") for k in ("red", "green", "blue")]
+    )
+    for i, k in enumerate("xyz"):
+        rec[k] = xyz[:, i]
+    for i, k in enumerate(("red", "green", "blue")):
+        rec[k] = rgb[:, i]
+    header = "ply\nformat binary_little_endian 1.0\n" + f"element vertex {n}\n"
+    header += "".join(f"property float {k}\n" for k in "xyz")
+    header += "".join(f"property uchar {k}\n" for k in ("red", "green", "blue"))
+    header += "end_header\n"
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(header.encode("ascii") + rec.tobytes())
+
+
+def read_point_ply(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray | None]:
+    """Read the vertices of a PLY point cloud (e.g. one written by `write_point_ply`).
+
+    Returns
+    -------
+    points : ndarray of shape (N, 3), float64
+    colors : ndarray of shape (N, 3), uint8, or None
+        When the file has ``red green blue``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ValueError
+        If it is not a PLY file, lacks ``x y z``, is truncated or holds non-finite points.
+    """
+    p, table, _ = _read_vertex_table(path)
+    missing = [k for k in "xyz" if k not in table]
+    if missing:
+        raise ValueError(f"{str(p)!r}: PLY is missing the properties {', '.join(missing)}")
+    xyz = np.stack([np.asarray(table[k], np.float64) for k in "xyz"], axis=1)
+    if not np.isfinite(xyz).all():
+        raise ValueError(f"{str(p)!r}: PLY points hold NaN or infinite values")
+    rgb = None
+    if all(k in table for k in ("red", "green", "blue")):
+        rgb = np.stack([np.asarray(table[k]) for k in ("red", "green", "blue")], axis=1)
+        rgb = np.clip(rgb, 0, 255).astype(np.uint8)
+    return xyz, rgb

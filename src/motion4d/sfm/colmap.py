@@ -1,0 +1,301 @@
+"""COLMAP as the SfM engine, through pycolmap: extraction, matching, mapping.
+
+`reconstruct_colmap` runs SIFT extraction (with optional masks), exhaustive or
+sequential matching (loop closure off by default) and incremental [1]_ or global
+(GLOMAP [2]_) mapping, with known intrinsics held fixed or a camera model
+self-calibrated in bundle adjustment. With ``mapper="auto"`` the incremental
+mapper runs first and, when it leaves images unregistered, the global mapper runs
+on the same matches and the model with more registered images (then the lower
+reprojection error) is kept: incremental mapping can stall on weakly textured
+rings (13 of the 16 Middlebury temple views here) where the global rotation and
+position averaging keeps every connected view.
+
+References
+----------
+.. [1] J. L. Schoenberger, J.-M. Frahm, "Structure-from-Motion Revisited", CVPR 2016.
+.. [2] L. Pan, D. Barath, M. Pollefeys, J. L. Schoenberger, "Global Structure-from-
+   Motion Revisited", ECCV 2024.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from motion4d._validate import check_choice
+from motion4d.geometry.rotations import quat_to_matrix
+from motion4d.sfm._common import (
+    CAMERA_MODELS,
+    SfMResult,
+    check_image_sizes,
+    list_images,
+    require_pycolmap,
+)
+from motion4d.types import Camera
+
+pycolmap = require_pycolmap()
+
+__all__ = ["MAPPERS", "MATCHERS", "reconstruct_colmap", "result_from_reconstruction"]
+
+MATCHERS = ("exhaustive", "sequential")
+MAPPERS = ("auto", "incremental", "global")
+
+
+def _pinhole(camera: object) -> np.ndarray:
+    cam = camera
+    return np.asarray(cam.calibration_matrix(), dtype=np.float64)  # type: ignore[attr-defined]
+
+
+def _rmse(rec: object) -> float:
+    """RMS reprojection error over every observation of a pycolmap Reconstruction."""
+    sq, n = 0.0, 0
+    points = rec.points3D  # type: ignore[attr-defined]
+    for image_id in rec.reg_image_ids():  # type: ignore[attr-defined]
+        im = rec.images[image_id]  # type: ignore[attr-defined]
+        obs = [(p.xy, points[p.point3D_id].xyz) for p in im.points2D if p.has_point3D()]
+        if not obs:
+            continue
+        xy = np.array([o[0] for o in obs])
+        xyz = np.array([o[1] for o in obs])
+        m = im.cam_from_world().matrix()
+        cam_pts = xyz @ m[:, :3].T + m[:, 3]
+        proj = np.asarray(im.camera.img_from_cam(cam_pts))
+        ok = np.isfinite(proj).all(axis=1)
+        sq += float(np.sum((proj[ok] - xy[ok]) ** 2))
+        n += int(ok.sum())
+    return float(np.sqrt(sq / n)) if n else float("nan")
+
+
+def result_from_reconstruction(
+    rec: object, image_names: Sequence[str], engine: str, **stats: float
+) -> SfMResult:
+    """Convert a ``pycolmap.Reconstruction`` into an `SfMResult`."""
+    cams: dict[str, Camera] = {}
+    for image_id in rec.reg_image_ids():  # type: ignore[attr-defined]
+        im = rec.images[image_id]  # type: ignore[attr-defined]
+        pose = im.cam_from_world()
+        x, y, z, w = np.asarray(pose.rotation.quat, dtype=np.float64)
+        cam = im.camera
+        cams[Path(im.name).name] = Camera(
+            _pinhole(cam),
+            quat_to_matrix(np.array([w, x, y, z])),
+            np.asarray(pose.translation, dtype=np.float64),
+            int(cam.width),
+            int(cam.height),
+        )
+    pts = list(rec.points3D.values())  # type: ignore[attr-defined]
+    xyz = np.array([p.xyz for p in pts], dtype=np.float64).reshape(-1, 3)
+    rgb = np.array([p.color for p in pts], dtype=np.uint8).reshape(-1, 3)
+    return SfMResult(
+        cameras=cams,
+        points=xyz,
+        colors=rgb,
+        image_names=tuple(image_names),
+        reprojection_rmse=_rmse(rec),
+        engine=engine,
+        model=rec,
+        stats=dict(stats),
+    )
+
+
+def _best(recs: dict) -> object | None:
+    if not recs:
+        return None
+    return max(recs.values(), key=lambda r: (r.num_reg_images(), r.num_points3D()))
+
+
+def reconstruct_colmap(
+    image_dir: str | os.PathLike[str],
+    workdir: str | os.PathLike[str],
+    *,
+    image_names: Sequence[str] | None = None,
+    matcher: str = "exhaustive",
+    mapper: str = "auto",
+    overlap: int = 10,
+    loop_closure: bool = False,
+    camera_model: str = "SIMPLE_RADIAL",
+    intrinsics: Sequence[float] | None = None,
+    mask_dir: str | os.PathLike[str] | None = None,
+    max_image_size: int = -1,
+    min_model_size: int = 3,
+    seed: int = 0,
+    num_threads: int = -1,
+) -> SfMResult:
+    """Reconstruct cameras and sparse points from the images of a folder with COLMAP.
+
+    Parameters
+    ----------
+    image_dir : path-like
+        Folder holding the images (all of one camera: one shared intrinsics).
+    workdir : path-like
+        Scratch folder for COLMAP's database and models (created).
+    image_names : sequence of str, optional
+        Which files of `image_dir` to use, in order (a video's frames in time order
+        for sequential matching); all images by default.
+    matcher : {"exhaustive", "sequential"}, default "exhaustive"
+        Every pair, or each image with its `overlap` successors (video).
+    mapper : {"auto", "incremental", "global"}, default "auto"
+        See the module notes.
+    overlap : int, default 10
+        Successors matched to each image with ``matcher="sequential"``.
+    loop_closure : bool, default False
+        Vocabulary-tree loop detection in sequential matching (needs a vocabulary
+        tree, which pycolmap downloads: off by default).
+    camera_model : str, default "SIMPLE_RADIAL"
+        One of `motion4d.sfm._common.CAMERA_MODELS` when self-calibrating.
+    intrinsics : (fx, fy, cx, cy), optional
+        Known pinhole intrinsics: the camera is ``PINHOLE`` and held fixed in bundle
+        adjustment. Without them the focal length (and distortion of the model) are
+        self-calibrated from a prior of 1.2 x the larger image side.
+    mask_dir : path-like, optional
+        Folder of ``<image name>.png`` masks: features where the mask is 0 are not
+        extracted (moving objects).
+    max_image_size : int, default -1
+        Downscale larger images for extraction (-1: full size).
+    min_model_size : int, default 3
+        Smallest model kept (COLMAP's default is 10, too many for short clips).
+    seed : int, default 0
+        Random seed of COLMAP's RANSAC and mapper.
+    num_threads : int, default -1
+        -1 uses every core.
+
+    Returns
+    -------
+    SfMResult
+        Falsy with a message when fewer than two images registered.
+
+    Raises
+    ------
+    ValueError
+        Unknown matcher, mapper or camera model, fewer than 2 images, images of
+        different sizes, or invalid intrinsics.
+    """
+    check_choice(matcher, MATCHERS, "matcher")
+    check_choice(mapper, MAPPERS, "mapper")
+    if intrinsics is None:
+        check_choice(camera_model, CAMERA_MODELS, "camera_model")
+    else:
+        k = np.asarray(intrinsics, dtype=np.float64)
+        if k.shape != (4,) or not np.isfinite(k).all() or k[0] <= 0 or k[1] <= 0:
+            raise ValueError(
+                f"intrinsics must be 4 finite numbers fx, fy > 0, cx, cy; got {intrinsics!r}"
+            )
+    root = Path(image_dir)
+    names = list(image_names) if image_names is not None else list_images(root)
+    if len(names) < 2:
+        raise ValueError(f"structure from motion needs at least 2 images; got {len(names)}")
+    check_image_sizes(root, names)
+    work = Path(workdir)
+    work.mkdir(parents=True, exist_ok=True)
+    db = work / "database.db"
+    if db.exists():
+        db.unlink()
+    start = time.perf_counter()
+    pycolmap.set_random_seed(int(seed))
+    reader = pycolmap.ImageReaderOptions()
+    if intrinsics is not None:
+        reader.camera_model = "PINHOLE"
+        reader.camera_params = ",".join(f"{v:.10g}" for v in intrinsics)
+    else:
+        reader.camera_model = camera_model
+    if mask_dir is not None:
+        reader.mask_path = Path(mask_dir)
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.max_image_size = int(max_image_size)
+    extraction.num_threads = num_threads
+    pycolmap.extract_features(
+        db,
+        root,
+        image_names=names,
+        camera_mode=pycolmap.CameraMode.SINGLE,
+        reader_options=reader,
+        extraction_options=extraction,
+        device=pycolmap.Device.cpu,
+    )
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = num_threads
+    if matcher == "sequential":
+        pairing = pycolmap.SequentialPairingOptions()
+        pairing.overlap = int(overlap)
+        pairing.loop_detection = bool(loop_closure)
+        pycolmap.match_sequential(
+            db, matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu
+        )
+    else:
+        pycolmap.match_exhaustive(db, matching_options=matching, device=pycolmap.Device.cpu)
+    matched = time.perf_counter() - start
+    fixed = intrinsics is not None
+    recs: dict[str, object] = {}
+    if mapper in ("auto", "incremental"):
+        opts = pycolmap.IncrementalPipelineOptions()
+        opts.min_model_size = int(min_model_size)
+        opts.random_seed = int(seed)
+        opts.num_threads = num_threads
+        if fixed:
+            opts.ba_refine_focal_length = False
+            opts.ba_refine_principal_point = False
+            opts.ba_refine_extra_params = False
+            opts.mapper.abs_pose_refine_focal_length = False
+            opts.mapper.abs_pose_refine_extra_params = False
+        out = work / "incremental"
+        out.mkdir(exist_ok=True)
+        best = _best(pycolmap.incremental_mapping(db, root, out, options=opts))
+        if best is not None:
+            recs["colmap-incremental"] = best
+    inc = recs.get("colmap-incremental")
+    if mapper == "global" or (
+        mapper == "auto" and (inc is None or inc.num_reg_images() < len(names))
+    ):
+        gopts = pycolmap.GlobalPipelineOptions()
+        gopts.min_model_size = int(min_model_size)
+        gopts.random_seed = int(seed)
+        gopts.num_threads = num_threads
+        if fixed:
+            gopts.mapper.bundle_adjustment.refine_focal_length = False
+            gopts.mapper.bundle_adjustment.refine_principal_point = False
+            gopts.mapper.bundle_adjustment.refine_extra_params = False
+        out = work / "global"
+        out.mkdir(exist_ok=True)
+        best = _best(pycolmap.global_mapping(db, root, out, options=gopts))
+        if best is not None:
+            recs["colmap-global"] = best
+    seconds = time.perf_counter() - start
+    if not recs:
+        return SfMResult(
+            {},
+            np.zeros((0, 3)),
+            np.zeros((0, 3), np.uint8),
+            tuple(names),
+            float("nan"),
+            f"colmap-{mapper}",
+            message=f"no image registered (of {len(names)}): COLMAP found no "
+            "initial pair with enough matches",
+            stats={"seconds": seconds},
+        )
+    results = {
+        name: result_from_reconstruction(
+            rec, names, name, seconds=seconds, matching_seconds=matched
+        )
+        for name, rec in recs.items()
+    }
+    best_name = max(
+        results, key=lambda n: (results[n].num_registered, -results[n].reprojection_rmse)
+    )
+    res = results[best_name]
+    if res.num_registered < 2:
+        return SfMResult(
+            res.cameras,
+            res.points,
+            res.colors,
+            res.image_names,
+            res.reprojection_rmse,
+            res.engine,
+            message=f"only {res.num_registered} of {len(names)} images registered",
+            model=res.model,
+            stats=res.stats,
+        )
+    return res
