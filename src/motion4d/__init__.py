@@ -14,7 +14,7 @@ from typing import Any
 
 __version__ = "0.1.0"
 
-_SUBPACKAGES = ("io", "synth", "flow", "geometry", "track", "segment", "fourd", "apps")
+_SUBPACKAGES = ("io", "synth", "flow", "geometry", "track", "segment", "sfm", "fourd", "apps")
 
 __all__ = ["__version__", *_SUBPACKAGES]
 

@@ -69,7 +69,7 @@ def _init_points(split, images, *, per_view: int, seed: int):
 
 
 def _sparse_points(split, *, max_points: int):
-    """SfM points named by the transforms file's ``ply_file_path`` (nerfstudio), colours in [0, 1]."""
+    """SfM points named by the file's ``ply_file_path`` (nerfstudio), colours in [0, 1]."""
     import numpy as np
 
     from motion4d.io.ply import read_point_ply
@@ -94,7 +94,7 @@ def fit4d(
         str,
         typer.Option(
             "--init",
-            help="auto (depth maps, else the SfM points of ply_file_path, else random), depth or random.",
+            help="auto (depth, else ply_file_path points, else random), depth or random.",
         ),
     ] = "auto",
     num_init: Annotated[int, typer.Option("--num-init", help="Initial Gaussians.")] = 20000,

@@ -15,6 +15,8 @@ References
 .. [1] J. L. Schoenberger, J.-M. Frahm, "Structure-from-Motion Revisited", CVPR 2016.
 .. [2] L. Pan, D. Barath, M. Pollefeys, J. L. Schoenberger, "Global Structure-from-
    Motion Revisited", ECCV 2024.
+.. [3] J. Dong, S. Soatto, "Domain-Size Pooling in Local Descriptors: DSP-SIFT",
+   CVPR 2015.
 """
 
 from __future__ import annotations
@@ -122,6 +124,8 @@ def reconstruct_colmap(
     mask_dir: str | os.PathLike[str] | None = None,
     max_image_size: int = -1,
     min_model_size: int = 3,
+    dsp_sift: bool = False,
+    guided_matching: bool = False,
     seed: int = 0,
     num_threads: int = -1,
 ) -> SfMResult:
@@ -158,6 +162,10 @@ def reconstruct_colmap(
         Downscale larger images for extraction (-1: full size).
     min_model_size : int, default 3
         Smallest model kept (COLMAP's default is 10, too many for short clips).
+    dsp_sift : bool, default False
+        Domain-size pooled SIFT descriptors with affine-adapted keypoints [3]_.
+    guided_matching : bool, default False
+        Re-match each verified pair guided by its two-view geometry.
     seed : int, default 0
         Random seed of COLMAP's RANSAC and mapper.
     num_threads : int, default -1
@@ -207,6 +215,9 @@ def reconstruct_colmap(
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.max_image_size = int(max_image_size)
     extraction.num_threads = num_threads
+    if dsp_sift:
+        extraction.sift.domain_size_pooling = True
+        extraction.sift.estimate_affine_shape = True
     pycolmap.extract_features(
         db,
         root,
@@ -218,6 +229,7 @@ def reconstruct_colmap(
     )
     matching = pycolmap.FeatureMatchingOptions()
     matching.num_threads = num_threads
+    matching.guided_matching = bool(guided_matching)
     if matcher == "sequential":
         pairing = pycolmap.SequentialPairingOptions()
         pairing.overlap = int(overlap)

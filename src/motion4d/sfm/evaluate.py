@@ -78,15 +78,21 @@ class PoseErrors:
 
 
 def _angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    na = np.linalg.norm(a, axis=-1)
-    nb = np.linalg.norm(b, axis=-1)
-    cos = np.einsum("...i,...i->...", a, b) / np.maximum(na * nb, 1e-300)
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    """Angle (degrees) between vectors, by atan2 of the cross and dot products (exact near 0)."""
+    cross = np.linalg.norm(np.cross(a, b), axis=-1)
+    dot = np.einsum("...i,...i->...", a, b)
+    return np.degrees(np.arctan2(cross, dot))
 
 
 def _rotation_angle(r: np.ndarray) -> np.ndarray:
-    cos = (np.trace(r, axis1=-2, axis2=-1) - 1.0) / 2.0
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    """Geodesic angle (degrees) of rotation matrices, by atan2 (exact near 0)."""
+    axis = np.stack(
+        [r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]],
+        axis=-1,
+    )
+    sin = 0.5 * np.linalg.norm(axis, axis=-1)
+    cos = 0.5 * (np.trace(r, axis1=-2, axis2=-1) - 1.0)
+    return np.degrees(np.arctan2(sin, cos))
 
 
 def relative_pose_errors(

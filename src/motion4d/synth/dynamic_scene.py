@@ -34,7 +34,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +49,7 @@ __all__ = [
     "Primitive",
     "RenderedView",
     "make_dynamic_scene",
+    "render_moving_mask",
     "render_view",
     "scene_objects",
     "write_dynamic_scene",
@@ -74,6 +75,9 @@ class Primitive:
         Seed of the procedural texture.
     dynamic : bool
         Whether the pose changes with time (dynamic objects get 3D tracks).
+    detail : float
+        Contrast of a fine, high-frequency texture layer added to the smooth one
+        (0: none); gives feature detectors corners to find (the SfM scenes).
     """
 
     name: str
@@ -82,6 +86,7 @@ class Primitive:
     color: np.ndarray
     seed: int
     dynamic: bool = True
+    detail: float = 0.0
 
 
 def _rot(axis: tuple[float, float, float], angle: float) -> np.ndarray:
@@ -203,7 +208,16 @@ def scene_objects(name: str) -> list[Primitive]:
             + _deforming_objects(np.array([0.8, 0.7, 0.0]))
         ),
     }
+    if name == "sfm":
+        objs = [replace(p, detail=0.8) for p in _rigid_objects(z)]
+        big = replace(objs[0], name="sliding_box", pose=_scaled(objs[0].pose, 1.8), seed=9)
+        return [objs[1], big] + [replace(p, detail=0.8) for p in _background()]
     return groups[name]() + _background()
+
+
+def _scaled(pose: Pose, factor: float) -> Pose:
+    """The pose with the object scaled by `factor` about its centre."""
+    return lambda t: (pose(t)[0] * factor, pose(t)[1] + np.array([0.0, 0.0, 0.35 * (factor - 1)]))
 
 
 #: Scene names and one-line descriptions.
@@ -213,6 +227,7 @@ SCENES = {
     "articulated": "a two-part arm bending at a joint",
     "deforming": "a blob squashing, stretching and shearing smoothly",
     "mixed": "rigid, articulated and deforming objects together",
+    "sfm": "finely textured room, a large sliding box and a rolling ball (SfM with moving objects)",
 }
 
 
@@ -230,6 +245,11 @@ def _texture(u: np.ndarray, prim: Primitive) -> np.ndarray:
     # (u = +-1): there floor(2 u) would flip with the last bit of the hit point
     check = (np.floor(2.0 * u + 0.5).sum(axis=1) % 2) * 0.15
     rgb = prim.color * (0.45 + 0.55 * pattern[:, None]) + s @ tint / amp.sum() - check[:, None]
+    if prim.detail > 0:
+        fine = rng.normal(size=(12, 3)) * (60.0 if prim.shape == "sky" else 14.0)
+        fphase = rng.uniform(0, 2 * np.pi, 12)
+        blobs = np.sin(u @ fine.T + fphase).sum(1) / np.sqrt(6.0)
+        rgb = rgb * (1.0 + prim.detail * np.tanh(blobs)[:, None])
     return np.clip(rgb, 0.0, 1.0)
 
 
@@ -638,3 +658,24 @@ def write_dynamic_scene(path: str | os.PathLike[str], scene: DynamicScene) -> Pa
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return target
+
+
+def render_moving_mask(objects: list[Primitive], camera: Camera, time: float) -> np.ndarray:
+    """Exact mask of the pixels (centres) that see a moving (``dynamic``) object.
+
+    Parameters
+    ----------
+    objects : list of Primitive
+    camera : Camera
+    time : float
+
+    Returns
+    -------
+    ndarray of shape (H, W), bool
+    """
+    h, w = camera.height, camera.width
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    centres = np.column_stack([xs.ravel() + 0.5, ys.ravel() + 0.5])
+    _, _, ids, _ = _cast(objects, time, camera, centres)
+    dynamic = np.array([p.dynamic for p in objects] + [False])
+    return dynamic[np.where(ids >= 0, ids, len(objects))].reshape(h, w)
