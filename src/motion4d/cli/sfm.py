@@ -30,6 +30,9 @@ def sfm(
     mask_moving: Annotated[
         bool, typer.Option("--mask-moving", help="Exclude moving objects (video).")
     ] = False,
+    klt_tracks: Annotated[
+        bool, typer.Option("--klt-tracks", help="Add motion4d KLT tracks as matches (video).")
+    ] = False,
     matcher: Annotated[
         str | None, typer.Option("--matcher", help="exhaustive or sequential (default by input).")
     ] = None,
@@ -56,6 +59,7 @@ def sfm(
             intrinsics=k,
             camera_model=camera_model,
             mask_moving=mask_moving,
+            use_tracks=klt_tracks,
             matcher=matcher,
             mapper=mapper,
             max_frames=max_frames,

@@ -37,7 +37,7 @@ from motion4d.sfm._common import (
     list_images,
     require_pycolmap,
 )
-from motion4d.types import Camera
+from motion4d.types import Camera, Tracks
 
 pycolmap = require_pycolmap()
 
@@ -104,6 +104,46 @@ def result_from_reconstruction(
     )
 
 
+def _add_track_matches(db_path: Path, tracks: Tracks, rows: dict[str, int], overlap: int) -> None:
+    """Append track points as keypoints and tracks as matches to a COLMAP database."""
+    pts = np.asarray(tracks.points, dtype=np.float64)
+    db = pycolmap.Database.open(db_path)
+    try:
+        images = sorted(db.read_all_images(), key=lambda im: rows[im.name])
+        local: dict[int, tuple[np.ndarray, int]] = {}
+        for im in images:
+            row = rows[im.name]
+            kp = np.asarray(db.read_keypoints(im.image_id), dtype=np.float32).reshape(-1, 6)
+            vis = np.flatnonzero(np.isfinite(pts[row, :, 0]))
+            new = np.zeros((vis.size, 6), np.float32)
+            new[:, :2] = pts[row, vis] + 0.5  # COLMAP puts pixel centres at +0.5
+            new[:, 2] = new[:, 5] = 1.0
+            index = np.full(pts.shape[1], -1, np.int64)
+            index[vis] = kp.shape[0] + np.arange(vis.size)
+            local[im.image_id] = (index, kp.shape[0])
+            db.update_keypoints(im.image_id, np.vstack([kp, new]))
+        pair_ids, all_matches = db.read_all_matches()
+        existing = dict(zip(pair_ids, all_matches, strict=True))
+        for a, im0 in enumerate(images):
+            for im1 in images[a + 1 : a + 1 + overlap]:
+                i0, i1 = local[im0.image_id][0], local[im1.image_id][0]
+                both = (i0 >= 0) & (i1 >= 0)
+                if not both.any():
+                    continue
+                klt = np.column_stack([i0[both], i1[both]]).astype(np.uint32)
+                id0, id1 = im0.image_id, im1.image_id
+                if pycolmap.should_swap_image_pair(id0, id1):
+                    id0, id1, klt = id1, id0, klt[:, ::-1]
+                pair = pycolmap.image_pair_to_pair_id(id0, id1)
+                old = existing.get(pair)
+                if old is not None:
+                    db.delete_matches(id0, id1)
+                    klt = np.vstack([np.asarray(old, np.uint32).reshape(-1, 2), klt])
+                db.write_matches(id0, id1, np.ascontiguousarray(klt))
+    finally:
+        db.close()
+
+
 def _best(recs: dict) -> object | None:
     if not recs:
         return None
@@ -126,6 +166,8 @@ def reconstruct_colmap(
     min_model_size: int = 3,
     dsp_sift: bool = False,
     guided_matching: bool = False,
+    tracks: Tracks | None = None,
+    track_rows: Sequence[int] | None = None,
     seed: int = 0,
     num_threads: int = -1,
 ) -> SfMResult:
@@ -166,6 +208,13 @@ def reconstruct_colmap(
         Domain-size pooled SIFT descriptors with affine-adapted keypoints [3]_.
     guided_matching : bool, default False
         Re-match each verified pair guided by its two-view geometry.
+    tracks : Tracks, optional
+        motion4d KLT tracks of a video, added as correspondences: each track point
+        becomes a keypoint of its image and each track a match between the images
+        (matched pairs only: consecutive `overlap` images for sequential matching)
+        where it is visible; SIFT and track matches are then verified together.
+    track_rows : sequence of int, optional
+        Row of `tracks` of each image of `image_names` (required with `tracks`).
     seed : int, default 0
         Random seed of COLMAP's RANSAC and mapper.
     num_threads : int, default -1
@@ -230,6 +279,10 @@ def reconstruct_colmap(
     matching = pycolmap.FeatureMatchingOptions()
     matching.num_threads = num_threads
     matching.guided_matching = bool(guided_matching)
+    if tracks is not None:
+        if track_rows is None or len(track_rows) != len(names):
+            raise ValueError("track_rows must give the tracks row of every image")
+        matching.skip_geometric_verification = True
     if matcher == "sequential":
         pairing = pycolmap.SequentialPairingOptions()
         pairing.overlap = int(overlap)
@@ -239,6 +292,14 @@ def reconstruct_colmap(
         )
     else:
         pycolmap.match_exhaustive(db, matching_options=matching, device=pycolmap.Device.cpu)
+    if tracks is not None:
+        _add_track_matches(
+            db,
+            tracks,
+            dict(zip(names, track_rows, strict=True)),
+            overlap if matcher == "sequential" else len(names),
+        )
+        pycolmap.geometric_verification(db)
     matched = time.perf_counter() - start
     fixed = intrinsics is not None
     recs: dict[str, object] = {}

@@ -25,6 +25,7 @@ from motion4d._validate import check_choice
 from motion4d.sfm._common import CAMERA_MODELS, SfMResult, list_images
 from motion4d.sfm.colmap import reconstruct_colmap
 from motion4d.sfm.frames import FrameSelection, select_frames
+from motion4d.types import Tracks
 
 __all__ = ["CAMERAS", "ENGINES", "SfMRun", "moving_object_masks", "parse_intrinsics", "run_sfm"]
 
@@ -114,6 +115,21 @@ def moving_object_masks(
     return moving
 
 
+def _unmasked(tracks: Tracks, keys: np.ndarray, masks: np.ndarray | None) -> Tracks:
+    """The tracks with their keyframe points that fall on a moving-object mask removed."""
+    if masks is None:
+        return tracks
+    pts = np.array(tracks.points, dtype=np.float32)
+    h, w = masks.shape[1:]
+    for k, row in enumerate(keys):
+        xy = np.round(np.nan_to_num(pts[row], nan=-1.0)).astype(int)
+        inside = (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0) & (xy[:, 1] < h)
+        hit = np.zeros(len(xy), dtype=bool)
+        hit[inside] = masks[k][xy[inside, 1], xy[inside, 0]]
+        pts[row, hit] = np.nan
+    return Tracks(pts, np.isfinite(pts[..., 0]))
+
+
 def _is_video(source: Path) -> bool:
     from motion4d.io.video import IMAGE_EXTENSIONS
 
@@ -141,6 +157,7 @@ def run_sfm(
     camera_model: str = "SIMPLE_RADIAL",
     mask_moving: bool = False,
     masks: np.ndarray | None = None,
+    use_tracks: bool = False,
     matcher: str | None = None,
     mapper: str = "auto",
     overlap: int = 10,
@@ -167,9 +184,13 @@ def run_sfm(
     camera_model : str, default "SIMPLE_RADIAL"
         COLMAP model when self-calibrating (`CAMERA_MODELS`).
     mask_moving : bool, default False
-        Mask moving objects out of feature extraction (videos only).
+        Mask moving objects out of feature extraction (videos only): the keyframes
+        are segmented by `moving_object_masks`.
     masks : ndarray of shape (T, H, W), bool, optional
         Given moving-object masks of every video frame (instead of segmenting).
+    use_tracks : bool, default False
+        Add the keyframe selection's KLT tracks as correspondences (videos only;
+        tracks on the masks are dropped).
     matcher : {"exhaustive", "sequential"}, optional
         Default: sequential for a video, exhaustive for photos.
     mapper : {"auto", "incremental", "global"}, default "auto"
@@ -211,8 +232,8 @@ def run_sfm(
     if not video:
         if mask_moving or masks is not None:
             raise ValueError("--mask-moving needs a video (moving objects are found from motion)")
-        if engine == "factorization":
-            raise ValueError("--engine factorization needs a video (tracks through time)")
+        if engine == "factorization" or use_tracks:
+            raise ValueError("--engine factorization and --klt-tracks need a video")
         names = list_images(src)
         next(it, None)
         next(it, None)
@@ -250,11 +271,13 @@ def run_sfm(
     mask_dir = None
     if mask_moving or masks is not None:
         if masks is None:
-            masks = moving_object_masks(frames)
-        masks = np.asarray(masks, dtype=bool)
-        if masks.shape != frames.shape[:3]:
-            raise ValueError(f"masks must have shape {frames.shape[:3]}; got {masks.shape}")
-        used = masks[keys]
+            # segmented on the keyframes only: a few pixels of motion between them
+            used = moving_object_masks(frames[keys])
+        else:
+            masks = np.asarray(masks, dtype=bool)
+            if masks.shape != frames.shape[:3]:
+                raise ValueError(f"masks must have shape {frames.shape[:3]}; got {masks.shape}")
+            used = masks[keys]
         mask_dir = work / "masks"
         mask_dir.mkdir(exist_ok=True)
         for name, m in zip(names, used, strict=True):
@@ -279,6 +302,8 @@ def run_sfm(
             intrinsics=intrinsics,
             mask_dir=mask_dir,
             seed=seed,
+            tracks=_unmasked(sel.tracks, keys, used) if use_tracks else None,
+            track_rows=list(keys) if use_tracks else None,
         )
     for _ in it:
         pass
