@@ -12,7 +12,8 @@ with the ground-truth intrinsics held fixed, and plain pycolmap defaults
 Synthetic video (``--synthetic``): the ``sfm`` dynamic scene (a finely textured
 room, a large sliding box and a rolling ball; orbiting camera), 30 frames at 192
 px, known intrinsics: pose error without masks, with the exact moving-object
-masks, and with motion4d.segment masks.
+masks and (``--segment-masks``) with motion4d.segment masks, each with and without
+motion4d's KLT tracks added as correspondences.
 
 Usage: python benchmarks/sfm.py --data ../shared/data [--synthetic] [--segment-masks]
 """
@@ -122,13 +123,20 @@ def synthetic(work: Path, *, segment_masks: bool) -> list[str]:
     gt = {f"frame_{i:05d}.png": v.camera for i, v in enumerate(scene.train)}
     k = scene.train[0].camera.K
     intr = (k[0, 0], k[1, 1], k[0, 2], k[1, 2])
-    variants = {"no masks": {}, "exact masks": {"masks": exact}}
+    variants = {
+        "no masks": {},
+        "no masks, KLT tracks": {"use_tracks": True},
+        "exact masks": {"masks": exact},
+        "exact masks, KLT tracks": {"masks": exact, "use_tracks": True},
+    }
     if segment_masks:
         variants["motion4d.segment masks"] = {"mask_moving": True}
+        variants["motion4d.segment masks, KLT tracks"] = {"mask_moving": True, "use_tracks": True}
     rows = []
     for label, kw in variants.items():
         start = time.perf_counter()
-        run = run_sfm(str(frames / "*.png"), work / label.replace(" ", "_"), intrinsics=intr, **kw)
+        folder = work / label.replace(" ", "_").replace(",", "").replace(".", "_")
+        run = run_sfm(str(frames / "*.png"), folder, intrinsics=intr, **kw)
         seconds = time.perf_counter() - start
         err = evaluate_poses(run.result.cameras, {n: gt[n] for n in run.image_names})
         rows.append(

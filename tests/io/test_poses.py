@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from motion4d.geometry.camera import camera_center
 from motion4d.geometry.rotations import matrix_to_quat, so3_exp
@@ -87,3 +89,24 @@ def test_point_ply_round_trip(tmp_path):
     with pytest.raises(ValueError, match="finite"):
         write_point_ply(tmp_path / "q.ply", np.full((2, 3), np.nan))
     assert not (tmp_path / "q.ply").exists()
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=st.binary(max_size=300))
+def test_readers_reject_random_bytes(tmp_path, data):
+    par = tmp_path / "r_par.txt"
+    par.write_bytes(data)
+    cam_dir = tmp_path / "cams"
+    cam_dir.mkdir(exist_ok=True)
+    (cam_dir / "x.jpg.camera").write_bytes(data)
+    model = tmp_path / "model"
+    model.mkdir(exist_ok=True)
+    (model / "cameras.txt").write_bytes(data)
+    (model / "images.txt").write_bytes(data)
+    for path in (par, cam_dir, model):
+        try:
+            read_poses(path)
+        except ValueError:
+            pass
