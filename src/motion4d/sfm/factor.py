@@ -55,9 +55,10 @@ def reconstruct_factorization(
     -------
     SfMResult
         ``cameras`` is empty (orthographic / affine cameras are not pinhole
-        cameras): the motion matrix is in ``stats``-free ``model`` as the
-        `motion4d.geometry.factorization.Factorization`; ``points`` is the shape.
-        Falsy when too few tracks are complete or the metric upgrade fails.
+        cameras); ``model`` is the `motion4d.geometry.factorization.Factorization`
+        (motion matrix, translation, shape), ``points`` the shape (N, 3) and
+        ``stats`` holds ``num_tracks`` and ``num_frames``. Falsy when too few tracks
+        are complete or the metric upgrade fails.
     """
     idx = np.asarray(frame_indices, dtype=np.int64)
     pts = np.asarray(tracks.points, dtype=np.float64)[idx]
