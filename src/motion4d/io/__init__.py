@@ -1,4 +1,4 @@
-"""Input and output: images, videos, flow files, trajectories, 4D scenes, Gaussian PLY.
+"""Input and output: images, videos, flow files, trajectories, 4D scenes, PLY, camera sets.
 
 Video, image and flow I/O import OpenCV / PyAV only when called; nothing here imports torch.
 """
@@ -19,7 +19,19 @@ from motion4d.io.hopkins import (
     read_trajectories,
 )
 from motion4d.io.image import fit_size, read_image, resize_images, write_image
-from motion4d.io.ply import GaussianPly, read_gaussian_ply, write_gaussian_ply
+from motion4d.io.ply import (
+    GaussianPly,
+    read_gaussian_ply,
+    read_point_ply,
+    write_gaussian_ply,
+    write_point_ply,
+)
+from motion4d.io.poses import (
+    read_colmap_cameras,
+    read_middlebury_cameras,
+    read_poses,
+    read_strecha_cameras,
+)
 from motion4d.io.scene import (
     SceneFrame,
     SceneSplit,
@@ -43,6 +55,7 @@ __all__ = [
     "find_transforms",
     "fit_size",
     "load_split_images",
+    "read_colmap_cameras",
     "read_flo",
     "read_flow",
     "read_frames",
@@ -50,6 +63,10 @@ __all__ = [
     "read_hopkins",
     "read_image",
     "read_kitti_flow",
+    "read_middlebury_cameras",
+    "read_point_ply",
+    "read_poses",
+    "read_strecha_cameras",
     "read_trajectories",
     "read_transforms",
     "resize_images",
@@ -58,5 +75,6 @@ __all__ = [
     "write_gaussian_ply",
     "write_image",
     "write_kitti_flow",
+    "write_point_ply",
     "write_transforms",
 ]
