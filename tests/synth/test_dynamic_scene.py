@@ -123,3 +123,13 @@ def test_test_height_places_held_out_cameras():
     assert camera_center(sc.train[0].camera)[2] == pytest.approx(1.6)
     with pytest.raises(ValueError, match="test_height"):
         make_dynamic_scene("static", views=1, frames=1, size=8, test_height=float("nan"))
+
+
+def test_moving_mask_marks_exactly_the_moving_objects():
+    from motion4d.synth.dynamic_scene import render_moving_mask, scene_objects
+
+    sc = make_dynamic_scene("sfm", views=1, frames=2, size=32, samples=1, test_views=0)
+    moving = render_moving_mask(scene_objects("sfm"), sc.train[0].camera, sc.train[0].time)
+    assert moving.shape == (32, 32) and 0 < moving.mean() < 0.5
+    static = make_dynamic_scene("static", views=1, frames=1, size=16, samples=1, test_views=0)
+    assert not render_moving_mask(scene_objects("static"), static.train[0].camera, 0.0).any()
