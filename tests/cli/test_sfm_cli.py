@@ -73,3 +73,24 @@ def test_eval_poses_cli(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["auc@1"] == pytest.approx(100.0) and out["ate"] < 1e-9
     assert run(["eval-poses", str(tmp_path / "a.json"), str(tmp_path / "nope")]) == 2
+
+
+def test_factorization_of_a_tracks_file(tmp_path, capsys):
+    from motion4d.geometry.rotations import so3_exp
+
+    rng = np.random.default_rng(0)
+    shape = rng.normal(size=(3, 40))
+    rows = []
+    for _ in range(6):
+        r = so3_exp(rng.normal(scale=0.3, size=3))
+        rows.append((r[:2] @ shape).T * 50.0 + rng.uniform(100, 200, 2))
+    pts = np.stack(rows).astype(np.float32)
+    np.savez(tmp_path / "tracks.npz", points=pts, visible=np.ones(pts.shape[:2], bool))
+    out = tmp_path / "out"
+    args = ["sfm", str(tmp_path / "tracks.npz"), "-o", str(out), "--engine", "factorization"]
+    assert run([*args, "--camera", "orthographic"]) == 0
+    assert "reprojection RMSE 0.000 px" in capsys.readouterr().out
+    with np.load(out / "factorization.npz") as data:
+        assert data["shape"].shape == (3, 40) and bool(data["metric"])
+    assert run(["sfm", str(tmp_path / "tracks.npz"), "-o", str(tmp_path / "o2")]) == 2
+    assert "needs --engine factorization" in capsys.readouterr().err

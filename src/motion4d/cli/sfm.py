@@ -14,7 +14,10 @@ from motion4d.cli.app import UserError, app, check_output_dir, console, progress
 
 @app.command("sfm")
 def sfm(
-    source: Annotated[str, typer.Argument(help="A video (file or glob) or a folder of photos.")],
+    source: Annotated[
+        str,
+        typer.Argument(help="A video (file or glob), a folder of photos, or TRACKS.npz / .mat."),
+    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder (new or empty).")],
     engine: Annotated[str, typer.Option("--engine", help="colmap or factorization.")] = "colmap",
     camera: Annotated[

@@ -45,6 +45,7 @@ __all__ = ["MAPPERS", "MATCHERS", "reconstruct_colmap", "result_from_reconstruct
 
 MATCHERS = ("exhaustive", "sequential")
 MAPPERS = ("auto", "incremental", "global")
+CAMERA_MODES = ("single", "auto", "per_image")
 
 
 def _pinhole(camera: object) -> np.ndarray:
@@ -166,6 +167,8 @@ def reconstruct_colmap(
     min_model_size: int = 3,
     dsp_sift: bool = False,
     guided_matching: bool = False,
+    refine_principal_point: bool = False,
+    camera_mode: str = "single",
     tracks: Tracks | None = None,
     track_rows: Sequence[int] | None = None,
     seed: int = 0,
@@ -208,6 +211,11 @@ def reconstruct_colmap(
         Domain-size pooled SIFT descriptors with affine-adapted keypoints [3]_.
     guided_matching : bool, default False
         Re-match each verified pair guided by its two-view geometry.
+    refine_principal_point : bool, default False
+        Refine the principal point in bundle adjustment when self-calibrating.
+    camera_mode : {"single", "auto", "per_image"}, default "single"
+        One camera shared by every image, COLMAP's grouping by size and EXIF, or a
+        camera (focal length) per image.
     tracks : Tracks, optional
         motion4d KLT tracks of a video, added as correspondences: each track point
         becomes a keypoint of its image and each track a match between the images
@@ -271,7 +279,9 @@ def reconstruct_colmap(
         db,
         root,
         image_names=names,
-        camera_mode=pycolmap.CameraMode.SINGLE,
+        camera_mode=getattr(
+            pycolmap.CameraMode, check_choice(camera_mode, CAMERA_MODES, "camera_mode").upper()
+        ),
         reader_options=reader,
         extraction_options=extraction,
         device=pycolmap.Device.cpu,
@@ -314,6 +324,8 @@ def reconstruct_colmap(
             opts.ba_refine_extra_params = False
             opts.mapper.abs_pose_refine_focal_length = False
             opts.mapper.abs_pose_refine_extra_params = False
+        else:
+            opts.ba_refine_principal_point = bool(refine_principal_point)
         out = work / "incremental"
         out.mkdir(exist_ok=True)
         best = _best(pycolmap.incremental_mapping(db, root, out, options=opts))
@@ -331,6 +343,8 @@ def reconstruct_colmap(
             gopts.mapper.bundle_adjustment.refine_focal_length = False
             gopts.mapper.bundle_adjustment.refine_principal_point = False
             gopts.mapper.bundle_adjustment.refine_extra_params = False
+        else:
+            gopts.mapper.bundle_adjustment.refine_principal_point = bool(refine_principal_point)
         out = work / "global"
         out.mkdir(exist_ok=True)
         best = _best(pycolmap.global_mapping(db, root, out, options=gopts))

@@ -81,7 +81,8 @@ def write_reconstruction(
     try:
         (tmp / "images").mkdir()
         for name in image_names or result.image_names:
-            shutil.copy2(Path(image_dir) / name, tmp / "images" / name)
+            if (Path(image_dir) / name).is_file():  # track files have no images
+                shutil.copy2(Path(image_dir) / name, tmp / "images" / name)
         write_point_ply(tmp / "points.ply", result.points, result.colors)
         if result.engine == "factorization":
             fac = result.model

@@ -130,6 +130,24 @@ def _unmasked(tracks: Tracks, keys: np.ndarray, masks: np.ndarray | None) -> Tra
     return Tracks(pts, np.isfinite(pts[..., 0]))
 
 
+def _run_tracks_file(src: Path, engine: str, camera: str, stages) -> SfMRun:
+    """Factor the complete tracks of a tracks ``.npz`` / Hopkins ``.mat`` file."""
+    from motion4d.io.hopkins import read_trajectories
+    from motion4d.sfm.factor import reconstruct_factorization
+
+    if engine != "factorization":
+        raise ValueError("a TRACKS.npz / Hopkins .mat input needs --engine factorization")
+    tracks, _ = read_trajectories(src, coordinates="pixels")
+    if not np.isfinite(tracks.points[tracks.visible]).all():
+        raise ValueError(f"{str(src)!r}: visible track points must be finite")
+    rows = list(range(tracks.num_frames))
+    names = [f"frame_{i:05d}" for i in rows]
+    res = reconstruct_factorization(tracks, rows, names, affine=camera == "affine")
+    for _ in stages:
+        pass
+    return SfMRun(res, src.parent, tuple(names), {})
+
+
 def _is_video(source: Path) -> bool:
     from motion4d.io.video import IMAGE_EXTENSIONS
 
@@ -172,7 +190,8 @@ def run_sfm(
     Parameters
     ----------
     source : path-like
-        A folder of photos, or a video (video file or glob of frames).
+        A folder of photos, a video (video file or glob of frames), or (factorization
+        engine) a tracks ``.npz`` / Hopkins ``.mat`` file.
     workdir : path-like
         Scratch folder (keyframes, masks, COLMAP database).
     engine : {"colmap", "factorization"}, default "colmap"
@@ -228,6 +247,8 @@ def run_sfm(
     stages = ["frames", "masks", "reconstruct"]
     it = iter(progress(stages) if progress is not None else stages)
     next(it, None)
+    if src.suffix.lower() in (".npz", ".mat") and src.is_file():
+        return _run_tracks_file(src, engine, camera, it)
     video = _is_video(src)
     if not video:
         if mask_moving or masks is not None:
