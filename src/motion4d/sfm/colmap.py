@@ -167,7 +167,7 @@ def reconstruct_colmap(
     min_model_size: int = 3,
     dsp_sift: bool = False,
     guided_matching: bool = False,
-    refine_principal_point: bool = False,
+    refine_principal_point: bool | None = None,
     camera_mode: str = "single",
     tracks: Tracks | None = None,
     track_rows: Sequence[int] | None = None,
@@ -211,8 +211,12 @@ def reconstruct_colmap(
         Domain-size pooled SIFT descriptors with affine-adapted keypoints [3]_.
     guided_matching : bool, default False
         Re-match each verified pair guided by its two-view geometry.
-    refine_principal_point : bool, default False
-        Refine the principal point in bundle adjustment when self-calibrating.
+    refine_principal_point : bool, optional
+        Refine the principal point in bundle adjustment when self-calibrating. By
+        default on when one camera is shared by every image (``camera_mode``
+        "single"), which constrains it by all of them; off otherwise (one image
+        alone does not determine it). COLMAP starts it at the image centre: the
+        Strecha and Middlebury principal points are 5 and 18 px away from it.
     camera_mode : {"single", "auto", "per_image"}, default "single"
         One camera shared by every image, COLMAP's grouping by size and EXIF, or a
         camera (focal length) per image.
@@ -312,6 +316,8 @@ def reconstruct_colmap(
         pycolmap.geometric_verification(db)
     matched = time.perf_counter() - start
     fixed = intrinsics is not None
+    if refine_principal_point is None:
+        refine_principal_point = camera_mode == "single"
     recs: dict[str, object] = {}
     if mapper in ("auto", "incremental"):
         opts = pycolmap.IncrementalPipelineOptions()
