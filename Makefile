@@ -51,6 +51,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/startup.py --data $(DATA) | tee bench_out/startup.md
 	$(BIN)/python benchmarks/stabilize.py --data $(DATA) | tee bench_out/stabilize.md
 	$(BIN)/python benchmarks/remove.py --data $(DATA) | tee bench_out/remove.md
+	$(BIN)/python benchmarks/sfm.py --data $(DATA) --synthetic | tee bench_out/sfm.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -1,4 +1,4 @@
-"""Input and output: images, videos, flow files, trajectories, 4D scenes, Gaussian PLY.
+"""Input and output: images, videos, flow files, trajectories, 4D scenes, PLY, camera sets.
 
 Video, image and flow I/O import OpenCV / PyAV only when called; nothing here imports torch.
 """
@@ -32,7 +32,19 @@ from motion4d.io.labels import (
     read_label_map,
     write_label_map,
 )
-from motion4d.io.ply import GaussianPly, read_gaussian_ply, write_gaussian_ply
+from motion4d.io.ply import (
+    GaussianPly,
+    read_gaussian_ply,
+    read_point_ply,
+    write_gaussian_ply,
+    write_point_ply,
+)
+from motion4d.io.poses import (
+    read_colmap_cameras,
+    read_middlebury_cameras,
+    read_poses,
+    read_strecha_cameras,
+)
 from motion4d.io.scene import (
     SceneFrame,
     SceneSplit,
@@ -65,6 +77,7 @@ __all__ = [
     "load_hopkins",
     "load_split_images",
     "load_tracks",
+    "read_colmap_cameras",
     "read_disparity",
     "read_flo",
     "read_flow",
@@ -74,7 +87,11 @@ __all__ = [
     "read_image",
     "read_kitti_flow",
     "read_label_map",
+    "read_middlebury_cameras",
     "read_pfm",
+    "read_point_ply",
+    "read_poses",
+    "read_strecha_cameras",
     "read_trajectories",
     "read_transforms",
     "resize_images",
@@ -88,5 +105,6 @@ __all__ = [
     "write_kitti_flow",
     "write_label_map",
     "write_pfm",
+    "write_point_ply",
     "write_transforms",
 ]

@@ -517,7 +517,12 @@ class KLTTracker(StreamingTracker):
         self._drop(status == _k.TRACKED, status)
 
     def _reseed(
-        self, prev: ImagePyramid, cur: ImagePyramid, old: np.ndarray, status: np.ndarray, sigma2: float
+        self,
+        prev: ImagePyramid,
+        cur: ImagePyramid,
+        old: np.ndarray,
+        status: np.ndarray,
+        sigma2: float,
     ) -> None:
         """Give features the affine check rejected a new template where the step is sound.
 
