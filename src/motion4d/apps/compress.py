@@ -89,7 +89,6 @@ _MAGIC = b"M4DCODEC"
 _DEFAULT_GOP = {"blocks": 30, "difference": 30, "none": 1, "sprites": 16}
 
 
-
 @dataclass(frozen=True)
 class FrameStats:
     """Coding statistics of one frame.
@@ -192,7 +191,9 @@ def _block_sse(residual: np.ndarray, block_size: int) -> np.ndarray:
     return (r.astype(np.float64) ** 2).sum(axis=(1, 3))
 
 
-def block_motion(current: np.ndarray, reference: np.ndarray, *, search_radius: int = 7) -> np.ndarray:
+def block_motion(
+    current: np.ndarray, reference: np.ndarray, *, search_radius: int = 7
+) -> np.ndarray:
     """Half-pel motion vector of every 16 x 16 block of `current` into `reference`.
 
     Dense SSD block matching (`motion4d.flow.flow_block_matching`, a 17 x 17

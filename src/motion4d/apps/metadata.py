@@ -206,7 +206,10 @@ def _window_segments(labels, flows, start, width, height, min_area, segs, ids, s
                 bx, by = xs[mask], ys[mask]
                 acc.frames.append(frame)
                 acc.centroids.append(
-                    (_num((bx.mean() + 0.5) * scale[0] - 0.5), _num((by.mean() + 0.5) * scale[1] - 0.5))
+                    (
+                        _num((bx.mean() + 0.5) * scale[0] - 0.5),
+                        _num((by.mean() + 0.5) * scale[1] - 0.5),
+                    )
                 )
                 acc.boxes.append(
                     tuple(
@@ -265,7 +268,9 @@ class _Describer:
         video = np.stack(frames)
         if labels:
             lab = np.stack(labels)
-            work = resize_images(video, lab.shape[1:]) if lab.shape[1:] != video.shape[1:3] else video
+            work = (
+                resize_images(video, lab.shape[1:]) if lab.shape[1:] != video.shape[1:3] else video
+            )
             flows = estimate_video_flows(
                 work.astype(np.float32) / 255.0, method=opts["flow_method"]
             )

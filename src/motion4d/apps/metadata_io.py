@@ -356,9 +356,7 @@ def write_description(desc: VideoDescription, path: str | os.PathLike[str]) -> P
     data = description_to_dict(desc)
     validate_description(data)
     blob = (
-        (json.dumps(data, indent=1) + "\n").encode()
-        if fmt == "json"
-        else description_to_xml(desc)
+        (json.dumps(data, indent=1) + "\n").encode() if fmt == "json" else description_to_xml(desc)
     )
     with atomic_path(path, "description") as tmp:
         tmp.write_bytes(blob)

@@ -4,10 +4,13 @@ Each capability registers its sub-command in its own module; importing them
 here puts them on the shared typer `app`.
 """
 
+from motion4d.cli import compress as _compress  # noqa: F401
 from motion4d.cli import demo as _demo  # noqa: F401  (registers commands)
+from motion4d.cli import describe as _describe  # noqa: F401
 from motion4d.cli import flow as _flow  # noqa: F401
 from motion4d.cli import fourd as _fourd  # noqa: F401
 from motion4d.cli import geometry as _geometry  # noqa: F401
+from motion4d.cli import retrieval as _retrieval  # noqa: F401
 from motion4d.cli import segment as _segment  # noqa: F401
 from motion4d.cli import segment_tracks as _segment_tracks  # noqa: F401
 from motion4d.cli import track as _track  # noqa: F401

@@ -14,6 +14,7 @@ from motion4d.synth.dynamic_scene import (
     write_dynamic_scene,
 )
 from motion4d.synth.layers2d import Layer, LayeredSequence, default_layers, make_layered_sequence
+from motion4d.synth.objects import ObjectVideo, make_object_video
 from motion4d.synth.textures import make_texture
 from motion4d.synth.tracks2d import layer_of_points, layered_ground_truth, layered_tracks
 from motion4d.synth.trajectories import SyntheticTrajectories, make_multibody_trajectories
@@ -23,6 +24,7 @@ __all__ = [
     "DynamicScene",
     "Layer",
     "LayeredSequence",
+    "ObjectVideo",
     "Primitive",
     "RenderedView",
     "SyntheticTrajectories",
@@ -33,6 +35,7 @@ __all__ = [
     "make_dynamic_scene",
     "make_layered_sequence",
     "make_multibody_trajectories",
+    "make_object_video",
     "make_texture",
     "render_view",
     "scene_objects",

@@ -408,6 +408,11 @@ class DescriptorTracker:
         self.num_frames += 1
         return ids.copy(), feats.points.copy()
 
+    @property
+    def features(self) -> Features | None:
+        """Features (keypoints and descriptors) of the last frame, None before the first."""
+        return self._prev
+
     def _verified(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
         from motion4d.geometry import HomographyModel, sequential_ransac
 

@@ -1,0 +1,126 @@
+import itertools
+
+import numpy as np
+import pytest
+
+from motion4d.apps import (
+    CODEC_VERSION,
+    block_motion,
+    compress_video,
+    decompress_video,
+    read_codec_header,
+)
+from motion4d.apps.transform_coding import psnr, rgb_to_planes
+from motion4d.synth import Layer, make_layered_sequence, make_texture
+
+
+def _u8(frames):
+    return [(np.clip(f, 0, 1) * 255 + 0.5).astype(np.uint8) for f in frames]
+
+
+@pytest.fixture(scope="module")
+def layered():
+    seq = make_layered_sequence(height=48, width=64, num_frames=5, rng=3)
+    return _u8(seq.frames)
+
+
+def _pan(num_frames=4, dx=3, dy=-2, size=(64, 80)):
+    tex = make_texture(size[0] + 40, size[1] + 40, rng=5)
+    return _u8([tex[20 - dy * t : 20 - dy * t + size[0], 20 - dx * t : 20 - dx * t + size[1]]
+                for t in range(num_frames)])
+
+
+@pytest.mark.parametrize("mode", ["blocks", "difference", "none"])
+def test_round_trip_decodes_what_the_encoder_reconstructed(layered, tmp_path, mode):
+    out = tmp_path / f"{mode}.m4c"
+    res = compress_video(layered, out, mode=mode, quant_step=4.0)
+    decoded = list(decompress_video(out))
+    assert len(decoded) == len(layered) == res.num_frames
+    got = [psnr(a, b) for a, b in zip(layered, decoded, strict=True)]
+    np.testing.assert_allclose(got, [s.psnr for s in res.frames], rtol=1e-9)
+    assert min(got) > 28.0  # 4:2:0 chroma of a colour-noise texture bounds it
+    assert res.bytes == out.stat().st_size
+    assert read_codec_header(out)["mode"] == mode
+
+
+def test_finer_quantizer_costs_more_and_decodes_better(layered, tmp_path):
+    fine = compress_video(layered, tmp_path / "f.m4c", quant_step=2.0)
+    coarse = compress_video(layered, tmp_path / "c.m4c", quant_step=16.0)
+    assert fine.bytes > coarse.bytes and fine.bits > coarse.bits
+
+    def luma_mse(path):
+        dec = decompress_video(path)
+        return np.mean(
+            [np.mean((rgb_to_planes(a)[0] - rgb_to_planes(b)[0]) ** 2) for a, b in zip(layered, dec)]
+        )
+
+    # a uniform quantizer of step q leaves an error of variance about q^2 / 12
+    assert luma_mse(tmp_path / "f.m4c") < 2.0**2 / 12 * 2
+    assert luma_mse(tmp_path / "c.m4c") > 8 * luma_mse(tmp_path / "f.m4c")
+
+
+def test_block_motion_recovers_a_pan():
+    frames = _pan(dx=3, dy=-2)
+    cur, ref = rgb_to_planes(frames[1])[0], rgb_to_planes(frames[0])[0]
+    mv = block_motion(cur, ref, search_radius=5)
+    # frame 1 shows frame 0 moved by (+3, -2): cur(x) = ref(x - (3, -2))
+    np.testing.assert_array_equal(mv[1:-1, 1:-1].reshape(-1, 2), [[-3.0, 2.0]] * mv[1:-1, 1:-1, 0].size)
+
+
+def test_motion_compensation_halves_the_residual_of_frame_differencing(tmp_path):
+    frames = _pan(num_frames=4)
+    blocks = compress_video(frames, tmp_path / "b.m4c", mode="blocks", quant_step=4.0)
+    diff = compress_video(frames, tmp_path / "d.m4c", mode="difference", quant_step=4.0)
+    assert blocks.residual_energy <= 0.5 * diff.residual_energy
+    assert blocks.bits < diff.bits
+
+
+def test_sprites_round_trip(tmp_path):
+    layers = [
+        Layer("full", (32, 24), (10, 10), (1.0, 0.0), texture_seed=1),
+        Layer("rectangle", (22, 24), (10, 8), (-2.0, 0.5), texture_seed=2),
+    ]
+    seq = make_layered_sequence(height=48, width=64, num_frames=4, layers=layers, rng=0)
+    frames = _u8(seq.frames)
+    out = tmp_path / "s.m4c"
+    res = compress_video(
+        frames, out, mode="sprites", quant_step=4.0, num_layers=2, flow_method="lucas-kanade"
+    )
+    decoded = list(decompress_video(out))
+    assert [s.kind for s in res.frames] == ["R"] * 4
+    got = [psnr(a, b) for a, b in zip(frames, decoded, strict=True)]
+    np.testing.assert_allclose(got, [s.psnr for s in res.frames], rtol=1e-9)
+    assert min(got) > 30.0
+
+
+def test_bad_input(layered, tmp_path):
+    out = tmp_path / "one.m4c"
+    with pytest.raises(ValueError, match="at least 2"):
+        compress_video(layered[:1], out)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match="unknown mode"):
+        compress_video(layered, out, mode="sprite")
+    with pytest.raises(ValueError, match="uint8 RGB"):
+        compress_video([f[..., 0] for f in layered], out)
+    good = tmp_path / "ok.m4c"
+    compress_video(layered[:3], good)
+    blob = bytearray(good.read_bytes())
+    blob[8:10] = (CODEC_VERSION + 1).to_bytes(2, "little")
+    (tmp_path / "v.m4c").write_bytes(bytes(blob))
+    with pytest.raises(ValueError, match="codec version"):
+        list(decompress_video(tmp_path / "v.m4c"))
+    (tmp_path / "t.m4c").write_bytes(good.read_bytes()[:-40])
+    with pytest.raises(ValueError, match="truncated|corrupt"):
+        list(decompress_video(tmp_path / "t.m4c"))
+
+
+def test_real_clip_motion_compensation(shared_data, tmp_path):
+    from motion4d.io import VideoReader
+
+    path = shared_data / "videos" / "realshort.mp4"
+    if not path.is_file():
+        pytest.skip("realshort.mp4 not available")
+    frames = list(itertools.islice(VideoReader(path), 5))
+    blocks = compress_video(frames, tmp_path / "b.m4c", mode="blocks", quant_step=8.0)
+    diff = compress_video(frames, tmp_path / "d.m4c", mode="difference", quant_step=8.0)
+    assert blocks.residual_energy <= 0.5 * diff.residual_energy
