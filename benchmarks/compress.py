@@ -79,7 +79,9 @@ def x264_curve(frames, preset):
     for crf in CRFS:
         data = x264_encode(frames, crf=crf, preset=preset)
         dec = [f for f, _ in x264_decode(data)]
-        rows.append((float(np.mean([psnr(a, b) for a, b in zip(frames, dec, strict=True)])), len(data)))
+        rows.append(
+            (float(np.mean([psnr(a, b) for a, b in zip(frames, dec, strict=True)])), len(data))
+        )
     return sorted(rows)
 
 
@@ -144,10 +146,14 @@ def main() -> None:
     ap.add_argument("--sprite-flow", default="lucas-kanade")
     ap.add_argument("--clips", default="realshort.mp4,cup.mp4,vtest_first250.avi,bikes.mp4")
     args = ap.parse_args()
-    print(f"# Motion-compensated compression (quant step {args.quant_step}, x264 preset "
-          f"{args.preset}, {args.frames} frames per clip)\n")
-    print("| clip | prediction | residual energy | vs differencing | est. KiB | file KiB | "
-          "PSNR dB | x264 KiB at that PSNR | ours / x264 | s / frame |")
+    print(
+        f"# Motion-compensated compression (quant step {args.quant_step}, x264 preset "
+        f"{args.preset}, {args.frames} frames per clip)\n"
+    )
+    print(
+        "| clip | prediction | residual energy | vs differencing | est. KiB | file KiB | "
+        "PSNR dB | x264 KiB at that PSNR | ours / x264 | s / frame |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     mv_rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -155,8 +161,9 @@ def main() -> None:
             seq = make_layered_sequence(height=96, width=128, num_frames=args.frames, rng=seed)
             frames = [(f * 255 + 0.5).astype(np.uint8) for f in seq.frames]
             modes = ("none", "difference", "blocks", "sprites")
-            for row in run_clip(f"synthetic layers (seed {seed})", frames, modes, args,
-                                args.preset, tmp):
+            for row in run_clip(
+                f"synthetic layers (seed {seed})", frames, modes, args, args.preset, tmp
+            ):
                 print(row, flush=True)
         videos = args.data / "videos"
         for clip in args.clips.split(","):
@@ -167,8 +174,9 @@ def main() -> None:
             frames = list(itertools.islice(VideoReader(path), args.frames))
             h, w = frames[0].shape[:2]
             frames = [f[: h - h % 2, : w - w % 2] for f in frames]
-            for row in run_clip(clip, frames, ("none", "difference", "blocks"), args,
-                                args.preset, tmp):
+            for row in run_clip(
+                clip, frames, ("none", "difference", "blocks"), args, args.preset, tmp
+            ):
                 print(row, flush=True)
             mv_rows.append((clip, *compare_mvs(frames, args.search_radius)))
     print("\n## Our 16x16 block vectors against x264's (same frame pairs)\n")

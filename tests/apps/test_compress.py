@@ -26,8 +26,12 @@ def layered():
 
 def _pan(num_frames=4, dx=3, dy=-2, size=(64, 80)):
     tex = make_texture(size[0] + 40, size[1] + 40, rng=5)
-    return _u8([tex[20 - dy * t : 20 - dy * t + size[0], 20 - dx * t : 20 - dx * t + size[1]]
-                for t in range(num_frames)])
+    return _u8(
+        [
+            tex[20 - dy * t : 20 - dy * t + size[0], 20 - dx * t : 20 - dx * t + size[1]]
+            for t in range(num_frames)
+        ]
+    )
 
 
 @pytest.mark.parametrize("mode", ["blocks", "difference", "none"])
@@ -51,7 +55,10 @@ def test_finer_quantizer_costs_more_and_decodes_better(layered, tmp_path):
     def luma_mse(path):
         dec = decompress_video(path)
         return np.mean(
-            [np.mean((rgb_to_planes(a)[0] - rgb_to_planes(b)[0]) ** 2) for a, b in zip(layered, dec)]
+            [
+                np.mean((rgb_to_planes(a)[0] - rgb_to_planes(b)[0]) ** 2)
+                for a, b in zip(layered, dec)
+            ]
         )
 
     # a uniform quantizer of step q leaves an error of variance about q^2 / 12
@@ -64,7 +71,9 @@ def test_block_motion_recovers_a_pan():
     cur, ref = rgb_to_planes(frames[1])[0], rgb_to_planes(frames[0])[0]
     mv = block_motion(cur, ref, search_radius=5)
     # frame 1 shows frame 0 moved by (+3, -2): cur(x) = ref(x - (3, -2))
-    np.testing.assert_array_equal(mv[1:-1, 1:-1].reshape(-1, 2), [[-3.0, 2.0]] * mv[1:-1, 1:-1, 0].size)
+    np.testing.assert_array_equal(
+        mv[1:-1, 1:-1].reshape(-1, 2), [[-3.0, 2.0]] * mv[1:-1, 1:-1, 0].size
+    )
 
 
 def test_motion_compensation_halves_the_residual_of_frame_differencing(tmp_path):

@@ -54,7 +54,9 @@ def test_queries(described):
     assert [s.id for s in find_segments(desc, direction="right", min_speed=1.0)] == [1]
     assert find_segments(desc, direction="right", min_speed=3.0) == []
     assert find_segments(desc, direction="up", min_speed=0.5) == []
-    assert [s.id for s in find_segments(desc, direction=213.7, min_speed=1.0, start=2, end=4)] == [2]
+    assert [s.id for s in find_segments(desc, direction=213.7, min_speed=1.0, start=2, end=4)] == [
+        2
+    ]
     with pytest.raises(ValueError, match="unknown direction"):
         find_segments(desc, direction="lefт")
 
@@ -66,8 +68,15 @@ def test_validated_round_trip(described, tmp_path, suffix):
     assert read_description(path) == desc
     if suffix == ".xml":
         text = path.read_text()
-        for tag in ("<Mpeg7", "<MovingRegion", 'motionModel="affine"', "<MotionTrajectory",
-                    "<KeyTimePoint>", "<MotionActivity>", "<Intensity>"):
+        for tag in (
+            "<Mpeg7",
+            "<MovingRegion",
+            'motionModel="affine"',
+            "<MotionTrajectory",
+            "<KeyTimePoint>",
+            "<MotionActivity>",
+            "<Intensity>",
+        ):
             assert tag in text
 
 

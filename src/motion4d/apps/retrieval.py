@@ -10,7 +10,7 @@ Indexing (`build_index`), one frame at a time:
    region's description: its descriptor is the mean over the track, and tracks
    seen in fewer than `min_track_length` frames (3 in [1]_) are dropped as
    unstable.
-3. Vocabulary: k-means (mini-batch, k-means++ seeding) of the track
+3. Vocabulary: k-means (Lloyd, k-means++ seeding) of the track
    descriptors into `num_words` visual words; each track takes the word nearest
    its mean descriptor, and each of its observations carries that word.
 4. Weighting: every frame is a document; term frequency-inverse document
@@ -247,16 +247,19 @@ def build_index(
 
 
 def _kmeans(data: np.ndarray, k: int, gen: np.random.Generator):
-    from sklearn.cluster import MiniBatchKMeans
+    """Lloyd's k-means with k-means++ seeding (scipy); centres and labels."""
+    from scipy.cluster.vq import ClusterError, kmeans2
 
-    km = MiniBatchKMeans(
-        n_clusters=k,
-        init="k-means++",
-        n_init=3,
-        batch_size=2048,
-        random_state=int(gen.integers(2**31 - 1)),
-    ).fit(data)
-    return km.cluster_centers_.astype(np.float32), km.labels_.astype(np.int64)
+    while True:
+        try:
+            centres, labels = kmeans2(
+                data.astype(np.float64), k, iter=20, minit="++", missing="raise", seed=gen
+            )
+            return centres.astype(np.float32), labels.astype(np.int64)
+        except ClusterError:  # an emptied cluster: fewer words
+            if k <= 2:
+                raise ValueError("the track descriptors do not form 2 clusters") from None
+            k = max(2, int(k * 0.9))
 
 
 def _idf(words, frames, k, num_frames, stop_fraction):
@@ -439,7 +442,11 @@ def load_index(path: str | os.PathLike[str]) -> VideoIndex:
     ValueError
         Not a motion4d index, a corrupt file, or an index of another version.
     """
+    import zipfile
+
     name = str(path)
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{name!r} is not a readable motion4d index (not an .npz archive)")
     try:
         with np.load(path, allow_pickle=False) as data:
             header = json.loads(bytes(data["header"]).decode())
