@@ -4,9 +4,11 @@ For each clip: our codec (`motion4d.apps.compress`) with no prediction, frame
 differencing, 16x16 block motion vectors and (synthetic layered videos)
 layered sprites, all with the same DCT residual coder at one quantizer step:
 luma residual energy of the predicted frames, estimated bits (entropy of the
-quantized levels and vectors), file bytes and RGB PSNR. In the same run,
-libx264 through PyAV (raw H.264 stream, yuv420p, the given preset, a sweep of
-``crf``): its size at our PSNR, interpolated in log size. Then x264's own
+quantized levels and vectors), file bytes, RGB PSNR and luma PSNR (BT.601 Y
+of the decoded RGB, the same conversion for every coder: RGB PSNR of colour
+noise textures is capped near 35 dB by the 4:2:0 chroma of both coders). In
+the same run, libx264 through PyAV (raw H.264 stream, yuv420p, the given
+preset, a sweep of ``crf``): its size at our luma PSNR, interpolated in log size. Then x264's own
 motion vectors (``flags2=+export_mvs``, frame side data; encoded with one
 reference and no B-frames) against ours: per 16x16 partition predicted from the
 previous frame, the endpoint difference (pixels) between x264's vector and
@@ -29,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from motion4d.apps import block_motion, compress_video
-from motion4d.apps.transform_coding import psnr, rgb_to_planes
+from motion4d.apps import block_motion, compress_video, decompress_video
+from motion4d.apps.transform_coding import rgb_to_planes
 from motion4d.io import VideoReader
 from motion4d.synth import make_layered_sequence
 
@@ -74,14 +76,22 @@ def x264_decode(data: bytes, *, export_mvs=False):
             yield frame.to_ndarray(format="rgb24"), mvs
 
 
+def luma_psnr(frames, decoded) -> float:
+    """Mean luma PSNR (BT.601 Y of the RGB frames, the same conversion for every coder)."""
+    out = []
+    for a, b in zip(frames, decoded, strict=True):
+        ya, yb = rgb_to_planes(a)[0], rgb_to_planes(b)[0]
+        mse = float(np.mean((ya - yb)[: a.shape[0], : a.shape[1]].astype(np.float64) ** 2))
+        out.append(10 * np.log10(255.0**2 / max(mse, 1e-10)))
+    return float(np.mean(out))
+
+
 def x264_curve(frames, preset):
     rows = []
     for crf in CRFS:
         data = x264_encode(frames, crf=crf, preset=preset)
         dec = [f for f, _ in x264_decode(data)]
-        rows.append(
-            (float(np.mean([psnr(a, b) for a, b in zip(frames, dec, strict=True)])), len(data))
-        )
+        rows.append((luma_psnr(frames, dec), len(data)))
     return sorted(rows)
 
 
@@ -122,15 +132,17 @@ def run_clip(name, frames, modes, args, preset, tmp):
         res = compress_video(
             frames, Path(tmp) / f"{mode}.m4c", mode=mode, quant_step=args.quant_step, **extra
         )
-        results[mode] = (res, time.perf_counter() - t0)
+        y = luma_psnr(frames, list(decompress_video(res.path)))
+        results[mode] = (res, time.perf_counter() - t0, y)
     curve = x264_curve(frames, preset)
     diff_energy = results["difference"][0].residual_energy if "difference" in results else np.nan
-    for mode, (res, sec) in results.items():
-        x = size_at_psnr(curve, res.psnr)
+    for mode, (res, sec, y) in results.items():
+        x = size_at_psnr(curve, y)
         out.append(
             f"| {name} | {mode} | {res.residual_energy:.1f} | "
             f"{res.residual_energy / diff_energy:.3f} | {res.bits / 8 / 1024:.1f} | "
-            f"{res.bytes / 1024:.1f} | {res.psnr:.2f} | {x / 1024:.1f} | {res.bytes / x:.2f} | "
+            f"{res.bytes / 1024:.1f} | {res.psnr:.2f} | {y:.2f} | {x / 1024:.1f} | "
+            f"{res.bytes / x:.2f} | "
             f"{sec / len(frames):.2f} |"
         )
     return out
@@ -169,7 +181,7 @@ def main() -> None:
         for clip in args.clips.split(","):
             path = videos / clip
             if not path.is_file():
-                print(f"| {clip} | missing | | | | | | | | |")
+                print(f"| {clip} | missing | | | | | | | | | |")
                 continue
             frames = list(itertools.islice(VideoReader(path), args.frames))
             h, w = frames[0].shape[:2]

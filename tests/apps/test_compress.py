@@ -57,7 +57,7 @@ def test_finer_quantizer_costs_more_and_decodes_better(layered, tmp_path):
         return np.mean(
             [
                 np.mean((rgb_to_planes(a)[0] - rgb_to_planes(b)[0]) ** 2)
-                for a, b in zip(layered, dec)
+                for a, b in zip(layered, dec, strict=True)
             ]
         )
 
@@ -119,7 +119,7 @@ def test_bad_input(layered, tmp_path):
     with pytest.raises(ValueError, match="codec version"):
         list(decompress_video(tmp_path / "v.m4c"))
     (tmp_path / "t.m4c").write_bytes(good.read_bytes()[:-40])
-    with pytest.raises(ValueError, match="truncated|corrupt"):
+    with pytest.raises(ValueError, match=r"truncated|corrupt"):
         list(decompress_video(tmp_path / "t.m4c"))
 
 
