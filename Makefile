@@ -37,6 +37,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/segmentation.py --data $(DATA) | tee bench_out/segmentation.md
 	$(BIN)/python benchmarks/raster.py | tee bench_out/raster.md
 	$(BIN)/python benchmarks/fourd.py | tee bench_out/fourd.md
+	$(BIN)/python benchmarks/compress.py --data $(DATA) | tee bench_out/compress.md
+	$(BIN)/python benchmarks/retrieval.py --data $(DATA) | tee bench_out/retrieval.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

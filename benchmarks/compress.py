@@ -164,9 +164,9 @@ def main() -> None:
     )
     print(
         "| clip | prediction | residual energy | vs differencing | est. KiB | file KiB | "
-        "PSNR dB | x264 KiB at that PSNR | ours / x264 | s / frame |"
+        "RGB PSNR dB | Y PSNR dB | x264 KiB at that Y PSNR | ours / x264 | s / frame |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     mv_rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in (0, 1):
