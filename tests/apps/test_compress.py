@@ -133,3 +133,21 @@ def test_real_clip_motion_compensation(shared_data, tmp_path):
     blocks = compress_video(frames, tmp_path / "b.m4c", mode="blocks", quant_step=8.0)
     diff = compress_video(frames, tmp_path / "d.m4c", mode="difference", quant_step=8.0)
     assert blocks.residual_energy <= 0.5 * diff.residual_energy
+
+
+def test_range_coder_round_trip_and_rate():
+    from motion4d.apps.range_coder import range_decode, range_encode
+    from motion4d.apps.transform_coding import symbol_bits
+
+    rng = np.random.default_rng(0)
+    n = 50000
+    ctx = rng.integers(0, 8, n)
+    values = np.minimum(rng.geometric(0.2 + 0.08 * ctx) - 1, 200)
+    values[rng.random(n) < 0.001] = 60000  # escapes
+    data = range_encode(values, ctx, 8)
+    np.testing.assert_array_equal(range_decode(data, ctx, 8), values)
+    # adaptive coding stays within a few percent of the static entropy of each context
+    bound = sum(symbol_bits(values[ctx == c]) for c in range(8)) / 8
+    assert len(data) < 1.05 * bound
+    with pytest.raises(ValueError, match="truncated"):
+        range_decode(data[: len(data) // 2], ctx, 8)

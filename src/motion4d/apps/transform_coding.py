@@ -9,9 +9,11 @@ intra offset of 1/3 [2]_). `entropy_bits` estimates the bits an adaptive
 entropy coder would spend: the zeroth-order empirical entropy of the quantized
 levels, one distribution per coefficient position and plane kind (luma, chroma).
 `pack_levels` is the byte form the codec actually writes: levels ordered
-frequency-major (all DC terms, then every (0, 1) term, ...) so the long runs of
-zeros of the high frequencies sit together, mapped to unsigned integers
-(zig-zag sign folding) and compressed by LZMA.
+frequency-major (all DC terms, then every (0, 1) term, ...), mapped to unsigned
+integers (zig-zag sign folding) and range-coded with one adaptive model per
+context of `entropy_bits` (`motion4d.apps.range_coder`), so the file approaches
+the estimate. Side information (motion vectors, sprite masks and transforms)
+goes through LZMA (`pack_integers`).
 
 References
 ----------
@@ -166,18 +168,36 @@ def unpack_integers(data: bytes, count: int) -> np.ndarray:
     return _unzigzag(folded)
 
 
+def _level_contexts(shapes: list[tuple[int, int]]) -> np.ndarray:
+    """Context of every packed level: plane kind (luma, chroma) x coefficient position."""
+    out = []
+    for p, (h, w) in enumerate(shapes):
+        kind = 0 if p == 0 else 1
+        out.append(np.repeat(kind * 64 + np.arange(64), (h // 8) * (w // 8)))
+    return np.concatenate(out) if out else np.zeros(0, np.int64)
+
+
 def pack_levels(levels: list[np.ndarray]) -> bytes:
-    """Quantized DCT levels of several planes to bytes, frequency-major (see module notes)."""
-    flat = [np.moveaxis(lv, (2, 3), (0, 1)).ravel() for lv in levels]
-    return pack_integers(np.concatenate(flat))
+    """Quantized DCT levels of several planes to bytes (see the module notes).
+
+    Frequency-major order, zig-zag folded, range-coded with one adaptive model per
+    plane kind and coefficient position (`motion4d.apps.range_coder`).
+    """
+    from motion4d.apps.range_coder import range_encode
+
+    flat = np.concatenate([np.moveaxis(lv, (2, 3), (0, 1)).ravel() for lv in levels])
+    shapes = [(lv.shape[0] * 8, lv.shape[1] * 8) for lv in levels]
+    return range_encode(_zigzag(flat), _level_contexts(shapes), 128)
 
 
 def unpack_levels(data: bytes, shapes: list[tuple[int, int]]) -> list[np.ndarray]:
     """Inverse of `pack_levels`; `shapes` are the planes' (H, W)."""
-    counts = [h * w for h, w in shapes]
-    values = unpack_integers(data, sum(counts))
+    from motion4d.apps.range_coder import range_decode
+
+    values = _unzigzag(range_decode(data, _level_contexts(shapes), 128))
     out, start = [], 0
-    for (h, w), n in zip(shapes, counts, strict=True):
+    for h, w in shapes:
+        n = h * w
         lv = values[start : start + n].reshape(8, 8, h // 8, w // 8)
         out.append(np.ascontiguousarray(np.moveaxis(lv, (0, 1), (2, 3))))
         start += n

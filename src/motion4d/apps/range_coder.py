@@ -1,0 +1,196 @@
+"""Adaptive context-modelled range coding of integer symbols.
+
+The entropy coder behind `motion4d.apps.transform_coding.pack_levels`: a
+carry-less range coder (Subbotin's 32-bit scheme, as described by Schindler
+[1]_ and Martin [2]_) driven by adaptive frequency tables, one per context
+(for the DCT levels: luma or chroma x coefficient position, the contexts of
+`entropy_bits`). Values are folded to non-negative integers (zig-zag sign
+folding); folded values below ``ESCAPE`` are coded with their context's
+adaptive model, larger ones as ``ESCAPE`` followed by two uniform bytes. Every
+table starts flat and adds ``INCREMENT`` to a coded symbol, halving all counts
+when the total would exceed 2^16, so the coder learns each context's
+distribution as it goes and the decoder, updating the same tables, stays in step.
+
+References
+----------
+.. [1] M. Schindler, "A fast renormalisation for arithmetic coding", Data
+   Compression Conference 1998.
+.. [2] G. N. N. Martin, "Range encoding: an algorithm for removing redundancy
+   from a digitised message", Video & Data Recording Conference, 1979.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["ESCAPE", "range_decode", "range_encode"]
+
+ESCAPE = 40
+_ALPHABET = ESCAPE + 1
+_INCREMENT = 24
+_MAX_TOTAL = 1 << 16
+
+
+@njit(cache=True)
+def _initial_tables(num_contexts):
+    """Flat tables: every symbol count 1."""
+    freq = np.ones((num_contexts, _ALPHABET), np.int64)
+    for s in range(_ALPHABET):
+        freq[:, s] = 1
+    return freq, freq.sum(axis=1)
+
+
+@njit(cache=True)
+def _rescale(freq, total, ctx):
+    t = 0
+    for s in range(freq.shape[1]):
+        freq[ctx, s] = (freq[ctx, s] + 1) // 2
+        t += freq[ctx, s]
+    total[ctx] = t
+
+
+@njit(cache=True)
+def _encode_kernel(values, contexts, num_contexts):
+    top, bot, mask = np.uint64(1 << 24), np.uint64(1 << 16), np.uint64(0xFFFFFFFF)
+    freq, total = _initial_tables(num_contexts)
+    out = np.empty(4 * len(values) + 16, np.uint8)
+    n = 0
+    low = np.uint64(0)
+    rng = mask
+    for i in range(len(values)):
+        v = values[i]
+        ctx = contexts[i]
+        sym = v if v < ESCAPE else ESCAPE
+        cum = 0
+        for s in range(sym):
+            cum += freq[ctx, s]
+        # the coded symbol, then (for an escape) two uniform bytes of the value
+        steps = 1 if sym < ESCAPE else 3
+        for step in range(steps):
+            if step == 0:
+                c, f, t = cum, freq[ctx, sym], total[ctx]
+            else:
+                rest = v - ESCAPE
+                c = (rest >> 8) & 255 if step == 1 else rest & 255
+                f, t = 1, 256
+            rng = rng // np.uint64(t)
+            low = (low + np.uint64(c) * rng) & mask
+            rng = rng * np.uint64(f)
+            while True:
+                if (low ^ ((low + rng) & mask)) < top:
+                    pass
+                elif rng < bot:
+                    rng = (np.uint64(0) - low) & (bot - np.uint64(1))
+                else:
+                    break
+                out[n] = np.uint8(low >> np.uint64(24))
+                n += 1
+                low = (low << np.uint64(8)) & mask
+                rng = (rng << np.uint64(8)) & mask
+        freq[ctx, sym] += _INCREMENT
+        total[ctx] += _INCREMENT
+        if total[ctx] > _MAX_TOTAL:
+            _rescale(freq, total, ctx)
+    for _ in range(4):
+        out[n] = np.uint8(low >> np.uint64(24))
+        n += 1
+        low = (low << np.uint64(8)) & mask
+    return out[:n]
+
+
+@njit(cache=True)
+def _decode_kernel(data, contexts, num_contexts):
+    top, bot, mask = np.uint64(1 << 24), np.uint64(1 << 16), np.uint64(0xFFFFFFFF)
+    freq, total = _initial_tables(num_contexts)
+    values = np.empty(len(contexts), np.int64)
+    pos = 0
+    code = np.uint64(0)
+    for _ in range(4):
+        b = data[pos] if pos < len(data) else 0
+        code = ((code << np.uint64(8)) | np.uint64(b)) & mask
+        pos += 1
+    low = np.uint64(0)
+    rng = mask
+    for i in range(len(contexts)):
+        ctx = contexts[i]
+        sym = 0
+        rest = 0
+        steps = 1
+        step = 0
+        while step < steps:
+            t = total[ctx] if step == 0 else 256
+            rng = rng // np.uint64(t)
+            target = np.int64(((code - low) & mask) // rng)
+            if target >= t:
+                target = t - 1
+            if step == 0:
+                cum = 0
+                s = 0
+                while cum + freq[ctx, s] <= target:
+                    cum += freq[ctx, s]
+                    s += 1
+                sym = s
+                c, f = cum, freq[ctx, s]
+                if sym == ESCAPE:
+                    steps = 3
+            else:
+                c, f = target, 1
+                rest = (rest << 8) | target
+            low = (low + np.uint64(c) * rng) & mask
+            rng = rng * np.uint64(f)
+            while True:
+                if (low ^ ((low + rng) & mask)) < top:
+                    pass
+                elif rng < bot:
+                    rng = (np.uint64(0) - low) & (bot - np.uint64(1))
+                else:
+                    break
+                b = data[pos] if pos < len(data) else 0
+                pos += 1
+                code = ((code << np.uint64(8)) | np.uint64(b)) & mask
+                low = (low << np.uint64(8)) & mask
+                rng = (rng << np.uint64(8)) & mask
+            step += 1
+        values[i] = sym if sym < ESCAPE else ESCAPE + rest
+        freq[ctx, sym] += _INCREMENT
+        total[ctx] += _INCREMENT
+        if total[ctx] > _MAX_TOTAL:
+            _rescale(freq, total, ctx)
+    return values, pos
+
+
+def range_encode(values: np.ndarray, contexts: np.ndarray, num_contexts: int) -> bytes:
+    """Range-code non-negative integers (< ESCAPE + 65536), each with its context's model.
+
+    Parameters
+    ----------
+    values : ndarray of shape (N,), int
+    contexts : ndarray of shape (N,), int in [0, num_contexts)
+    num_contexts : int
+
+    Returns
+    -------
+    bytes
+    """
+    v = np.ascontiguousarray(values, np.int64)
+    if v.size and (v.min() < 0 or v.max() >= ESCAPE + 65536):
+        raise ValueError(f"values must lie in [0, {ESCAPE + 65536}); got {v.min()}..{v.max()}")
+    ctx = np.ascontiguousarray(contexts, np.int64)
+    return _encode_kernel(v, ctx, int(num_contexts)).tobytes()
+
+
+def range_decode(data: bytes, contexts: np.ndarray, num_contexts: int) -> np.ndarray:
+    """Inverse of `range_encode`, given the same context of every value.
+
+    Raises
+    ------
+    ValueError
+        When the data ends more than the coder's flush length early (truncated).
+    """
+    buf = np.frombuffer(data, np.uint8)
+    ctx = np.ascontiguousarray(contexts, np.int64)
+    values, used = _decode_kernel(buf, ctx, int(num_contexts))
+    if used > len(buf):
+        raise ValueError("corrupt compressed data: the range-coded stream is truncated")
+    return values
