@@ -30,7 +30,8 @@ File format (version `CODEC_VERSION`): ``M4DCODEC``, a little-endian uint16
 version, a uint32 length and a JSON header, then records: one kind byte
 (``I`` intra, ``P`` motion-compensated, ``D`` difference, ``S`` sprite group,
 ``R`` sprite-predicted residual, ``E`` end), a part count byte and
-length-prefixed parts. `decompress_video` streams frames back.
+length-prefixed parts. The range coder's adaptive models carry over from record
+to record, so decoding is sequential. `decompress_video` streams frames back.
 
 References
 ----------
@@ -54,7 +55,9 @@ import numpy as np
 
 from motion4d._registry import Registry
 from motion4d._validate import check_choice, check_int, check_positive
+from motion4d.apps.range_coder import new_tables
 from motion4d.apps.transform_coding import (
+    LEVEL_CONTEXTS,
     MACROBLOCK,
     dequantize,
     entropy_bits,
@@ -307,7 +310,7 @@ def _fit_group(chunk: np.ndarray, sprite: dict) -> object:
     return fit_sprites(chunk, labels, flows, num_iter=3)
 
 
-def _sprite_side_info(model, step: float, size: tuple[int, int]):
+def _sprite_side_info(model, step: float, size: tuple[int, int], tables):
     """Encode a sprite model; returns (parts, bits, decoded predictions (T, H, W, 3) uint8)."""
     num = len(model.appearances)
     canvas = model.masks.shape[1:]
@@ -333,7 +336,7 @@ def _sprite_side_info(model, step: float, size: tuple[int, int]):
         json.dumps(meta).encode(),
         lzma.compress(transforms.tobytes()),
         lzma.compress(np.packbits(masks).tobytes()),
-        pack_levels(levels),
+        pack_levels(levels, tables),
     ]
     bits = entropy_bits(levels) + 8.0 * sum(len(p) for p in parts[:3])
     pred = _compose(np.stack(decoded), masks, transforms, meta, size)
@@ -354,7 +357,7 @@ def _compose(app8, masks, transforms, meta, size) -> np.ndarray:
     return (np.clip(frames, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
-def _read_sprite_group(parts: list[bytes], size: tuple[int, int]) -> np.ndarray:
+def _read_sprite_group(parts: list[bytes], size: tuple[int, int], tables) -> np.ndarray:
     meta = json.loads(parts[0])
     step = float(meta["step"])
     num, (hc, wc), nt = meta["layers"], meta["canvas"], meta["frames"]
@@ -363,7 +366,7 @@ def _read_sprite_group(parts: list[bytes], size: tuple[int, int]) -> np.ndarray:
     masks = bits[: num * hc * wc].reshape(num, hc, wc).astype(bool)
     probe = rgb_to_planes(np.zeros((hc, wc, 3), np.uint8))
     shapes = [p.shape for p in probe] * num
-    levels = unpack_levels(parts[3], shapes)
+    levels = unpack_levels(parts[3], shapes, tables)
     app = np.stack(
         [
             planes_to_rgb(_decode(levels[3 * k : 3 * k + 3], _flat(probe), step), hc, wc)
@@ -451,7 +454,7 @@ def compress_video(
         "flow_method": flow_method,
     }
     stats: list[FrameStats] = []
-    state: dict = {"ref": None, "count": 0, "group": []}
+    state: dict = {"ref": None, "count": 0, "group": [], "tables": new_tables(LEVEL_CONTEXTS)}
     header = {"mode": mode, "quant_step": step, "gop": gop, "fps": fps}
     source = progress(frames) if progress is not None else frames
     with atomic_path(path, "compressed video") as tmp, open(tmp, "wb") as fh:
@@ -529,7 +532,7 @@ def _encode_frame(fh, frame, state, mode, step, gop, search_radius) -> FrameStat
         predictor = _predict_intra
     kind, pred, head, mv_bits = predictor(planes, ref, search_radius)
     levels, decoded = _code(planes, pred, step)
-    nbytes = _write_record(fh, kind.encode(), [*head, pack_levels(levels)])
+    nbytes = _write_record(fh, kind.encode(), [*head, pack_levels(levels, state["tables"])])
     state["ref"] = decoded
     return FrameStats(
         index,
@@ -549,7 +552,7 @@ def _encode_group(fh, state, step, sprite) -> list[FrameStats]:
     if len(chunk) == 1:
         planes = rgb_to_planes(chunk[0])
         levels, decoded = _code(planes, _flat(planes), step)
-        nbytes = _write_record(fh, b"I", [pack_levels(levels)])
+        nbytes = _write_record(fh, b"I", [pack_levels(levels, state["tables"])])
         energy = _energy(planes, _flat(planes), h, w)
         return [
             FrameStats(
@@ -562,14 +565,14 @@ def _encode_group(fh, state, step, sprite) -> list[FrameStats]:
             )
         ]
     model = _fit_group(chunk, sprite)
-    parts, side_bits, prediction = _sprite_side_info(model, sprite["step"], (h, w))
+    parts, side_bits, prediction = _sprite_side_info(model, sprite["step"], (h, w), state["tables"])
     side_bytes = _write_record(fh, b"S", parts)
     out = []
     for k, frame in enumerate(chunk):
         planes = rgb_to_planes(frame)
         pred = rgb_to_planes(prediction[k])
         levels, decoded = _code(planes, pred, step)
-        nbytes = _write_record(fh, b"R", [pack_levels(levels)])
+        nbytes = _write_record(fh, b"R", [pack_levels(levels, state["tables"])])
         extra_bits, extra_bytes = (side_bits, side_bytes) if k == 0 else (0.0, 0)
         out.append(
             FrameStats(
@@ -645,13 +648,14 @@ def decompress_video(path: str | os.PathLike[str]) -> Iterator[np.ndarray]:
         probe = rgb_to_planes(np.zeros((h, w, 3), np.uint8))
         shapes = [p.shape for p in probe]
         ref, sprites, k = None, None, 0
+        tables = new_tables(LEVEL_CONTEXTS)
         while True:
             kind, parts = _read_record(fh, name)
             if kind == b"E":
                 return
             if kind == b"S":
                 try:
-                    sprites, k = _read_sprite_group(parts, (h, w)), 0
+                    sprites, k = _read_sprite_group(parts, (h, w), tables), 0
                 except (lzma.LZMAError, KeyError, IndexError, TypeError, json.JSONDecodeError):
                     raise ValueError(f"{name!r} is corrupt: bad sprite group") from None
                 continue
@@ -667,5 +671,5 @@ def decompress_video(path: str | os.PathLike[str]) -> Iterator[np.ndarray]:
                 pred, k = rgb_to_planes(sprites[k]), k + 1
             else:
                 raise ValueError(f"{name!r} is corrupt: unexpected record {kind!r}")
-            ref = _decode(unpack_levels(parts[-1], shapes), pred, step)
+            ref = _decode(unpack_levels(parts[-1], shapes, tables), pred, step)
             yield planes_to_rgb(ref, h, w)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["ESCAPE", "range_decode", "range_encode"]
+__all__ = ["ESCAPE", "new_tables", "range_decode", "range_encode"]
 
 ESCAPE = 40
 _ALPHABET = ESCAPE + 1
@@ -32,12 +32,13 @@ _INCREMENT = 24
 _MAX_TOTAL = 1 << 16
 
 
-@njit(cache=True)
-def _initial_tables(num_contexts):
-    """Flat tables: every symbol count 1."""
-    freq = np.ones((num_contexts, _ALPHABET), np.int64)
-    for s in range(_ALPHABET):
-        freq[:, s] = 1
+def new_tables(num_contexts: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fresh adaptive tables (flat counts) for `num_contexts` contexts: (freq, total).
+
+    Pass the same tables to consecutive `range_encode` calls (and, in the same
+    order, to `range_decode`) to let the models keep learning across calls.
+    """
+    freq = np.ones((int(num_contexts), _ALPHABET), np.int64)
     return freq, freq.sum(axis=1)
 
 
@@ -51,9 +52,8 @@ def _rescale(freq, total, ctx):
 
 
 @njit(cache=True)
-def _encode_kernel(values, contexts, num_contexts):
+def _encode_kernel(values, contexts, freq, total):
     top, bot, mask = np.uint64(1 << 24), np.uint64(1 << 16), np.uint64(0xFFFFFFFF)
-    freq, total = _initial_tables(num_contexts)
     out = np.empty(4 * len(values) + 16, np.uint8)
     n = 0
     low = np.uint64(0)
@@ -100,9 +100,8 @@ def _encode_kernel(values, contexts, num_contexts):
 
 
 @njit(cache=True)
-def _decode_kernel(data, contexts, num_contexts):
+def _decode_kernel(data, contexts, freq, total):
     top, bot, mask = np.uint64(1 << 24), np.uint64(1 << 16), np.uint64(0xFFFFFFFF)
-    freq, total = _initial_tables(num_contexts)
     values = np.empty(len(contexts), np.int64)
     pos = 0
     code = np.uint64(0)
@@ -160,7 +159,12 @@ def _decode_kernel(data, contexts, num_contexts):
     return values, pos
 
 
-def range_encode(values: np.ndarray, contexts: np.ndarray, num_contexts: int) -> bytes:
+def range_encode(
+    values: np.ndarray,
+    contexts: np.ndarray,
+    num_contexts: int,
+    tables: tuple[np.ndarray, np.ndarray] | None = None,
+) -> bytes:
     """Range-code non-negative integers (< ESCAPE + 65536), each with its context's model.
 
     Parameters
@@ -168,6 +172,8 @@ def range_encode(values: np.ndarray, contexts: np.ndarray, num_contexts: int) ->
     values : ndarray of shape (N,), int
     contexts : ndarray of shape (N,), int in [0, num_contexts)
     num_contexts : int
+    tables : (freq, total), optional
+        Adaptive tables of `new_tables`, updated in place; fresh ones by default.
 
     Returns
     -------
@@ -177,11 +183,17 @@ def range_encode(values: np.ndarray, contexts: np.ndarray, num_contexts: int) ->
     if v.size and (v.min() < 0 or v.max() >= ESCAPE + 65536):
         raise ValueError(f"values must lie in [0, {ESCAPE + 65536}); got {v.min()}..{v.max()}")
     ctx = np.ascontiguousarray(contexts, np.int64)
-    return _encode_kernel(v, ctx, int(num_contexts)).tobytes()
+    freq, total = tables if tables is not None else new_tables(num_contexts)
+    return _encode_kernel(v, ctx, freq, total).tobytes()
 
 
-def range_decode(data: bytes, contexts: np.ndarray, num_contexts: int) -> np.ndarray:
-    """Inverse of `range_encode`, given the same context of every value.
+def range_decode(
+    data: bytes,
+    contexts: np.ndarray,
+    num_contexts: int,
+    tables: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """Inverse of `range_encode`, given the same contexts (and tables in the same state).
 
     Raises
     ------
@@ -190,7 +202,8 @@ def range_decode(data: bytes, contexts: np.ndarray, num_contexts: int) -> np.nda
     """
     buf = np.frombuffer(data, np.uint8)
     ctx = np.ascontiguousarray(contexts, np.int64)
-    values, used = _decode_kernel(buf, ctx, int(num_contexts))
+    freq, total = tables if tables is not None else new_tables(num_contexts)
+    values, used = _decode_kernel(buf, ctx, freq, total)
     if used > len(buf):
         raise ValueError("corrupt compressed data: the range-coded stream is truncated")
     return values

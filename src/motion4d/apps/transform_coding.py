@@ -30,6 +30,7 @@ import lzma
 import numpy as np
 
 __all__ = [
+    "LEVEL_CONTEXTS",
     "MACROBLOCK",
     "dequantize",
     "entropy_bits",
@@ -177,24 +178,28 @@ def _level_contexts(shapes: list[tuple[int, int]]) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0, np.int64)
 
 
-def pack_levels(levels: list[np.ndarray]) -> bytes:
+LEVEL_CONTEXTS = 128
+
+
+def pack_levels(levels: list[np.ndarray], tables=None) -> bytes:
     """Quantized DCT levels of several planes to bytes (see the module notes).
 
     Frequency-major order, zig-zag folded, range-coded with one adaptive model per
-    plane kind and coefficient position (`motion4d.apps.range_coder`).
+    plane kind and coefficient position (`motion4d.apps.range_coder`); `tables`
+    (``range_coder.new_tables(LEVEL_CONTEXTS)``) carry the models from call to call.
     """
     from motion4d.apps.range_coder import range_encode
 
     flat = np.concatenate([np.moveaxis(lv, (2, 3), (0, 1)).ravel() for lv in levels])
     shapes = [(lv.shape[0] * 8, lv.shape[1] * 8) for lv in levels]
-    return range_encode(_zigzag(flat), _level_contexts(shapes), 128)
+    return range_encode(_zigzag(flat), _level_contexts(shapes), LEVEL_CONTEXTS, tables)
 
 
-def unpack_levels(data: bytes, shapes: list[tuple[int, int]]) -> list[np.ndarray]:
-    """Inverse of `pack_levels`; `shapes` are the planes' (H, W)."""
+def unpack_levels(data: bytes, shapes: list[tuple[int, int]], tables=None) -> list[np.ndarray]:
+    """Inverse of `pack_levels`; `shapes` are the planes' (H, W), `tables` in the same state."""
     from motion4d.apps.range_coder import range_decode
 
-    values = _unzigzag(range_decode(data, _level_contexts(shapes), 128))
+    values = _unzigzag(range_decode(data, _level_contexts(shapes), LEVEL_CONTEXTS, tables))
     out, start = [], 0
     for h, w in shapes:
         n = h * w
