@@ -52,6 +52,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/stabilize.py --data $(DATA) | tee bench_out/stabilize.md
 	$(BIN)/python benchmarks/remove.py --data $(DATA) | tee bench_out/remove.md
 	$(BIN)/python benchmarks/sfm.py --data $(DATA) --synthetic | tee bench_out/sfm.md
+	$(BIN)/python benchmarks/compress.py --data $(DATA) | tee bench_out/compress.md
+	$(BIN)/python benchmarks/retrieval.py --data $(DATA) | tee bench_out/retrieval.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
