@@ -32,6 +32,7 @@ __all__ = [
     "covariance_3d",
     "eval_sh",
     "num_sh_bases",
+    "project_covariances",
     "project_gaussians",
     "quat_to_rotmat",
 ]
@@ -237,6 +238,39 @@ def _project_reference(
     cfg: RasterConfig,
 ) -> Projected:
     """The torch specification of `project_gaussians`."""
+    return project_covariances(
+        means, covariance_3d(quats, scales), viewmat, K, width, height, config=cfg
+    )
+
+
+def project_covariances(
+    means: Tensor,
+    covariances: Tensor,
+    viewmat: Tensor,
+    K: Tensor,
+    width: int,
+    height: int,
+    *,
+    config: RasterConfig | None = None,
+) -> Projected:
+    """`project_gaussians` for Gaussians given by world covariances (torch, autograd).
+
+    For covariances that are not parametrised by a rotation and scales, such as the
+    time slices of 4D Gaussians (`motion4d.fourd.gauss4d`).
+
+    Parameters
+    ----------
+    means : Tensor of shape (N, 3)
+    covariances : Tensor of shape (N, 3, 3)
+        Symmetric positive semi-definite world covariances.
+    viewmat, K, width, height, config
+        As in `project_gaussians`.
+
+    Returns
+    -------
+    Projected
+    """
+    cfg = config or RasterConfig()
     rot = viewmat[:3, :3]
     p = means @ rot.T + viewmat[:3, 3]
     x, y, z = p.unbind(-1)
@@ -254,7 +288,7 @@ def _project_reference(
         dim=-2,
     )
     t = jac @ rot
-    cov2d = t @ covariance_3d(quats, scales) @ t.transpose(-1, -2)
+    cov2d = t @ covariances @ t.transpose(-1, -2)
     a = cov2d[:, 0, 0] + cfg.eps2d
     b = cov2d[:, 0, 1]
     c = cov2d[:, 1, 1] + cfg.eps2d
