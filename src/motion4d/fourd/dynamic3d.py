@@ -1,0 +1,413 @@
+"""The ``dynamic3d`` model: Dynamic 3D Gaussians (Luiten et al. [1]_).
+
+Every Gaussian has a centre and a rotation per training time; colour, opacity and
+scale are shared by all times. The first time is fitted as static 3DGS with adaptive
+density control (`motion4d.fourd.fitting.fit_static`); the set is then fixed and each
+later time is initialised by constant velocity from the two before (positions
+``2 x_{t-1} - x_{t-2}``, rotations ``q_{t-1} q_{t-2}^{-1} q_{t-1}``) and optimised with
+the photometric loss plus the physically based priors of [1]_ (section 4) over the k
+nearest neighbours j of each Gaussian i, fixed at the first time with weights
+``w_ij = exp(-lambda_w d_ij^2)``:
+
+- local rigidity ``w_ij |(mu_j,t-1 - mu_i,t-1) - R_i,t-1 R_i,t^-1 (mu_j,t - mu_i,t)|``,
+- rotation similarity ``w_ij |q_j,t q_j,t-1^-1 - q_i,t q_i,t-1^-1|``,
+- long-term isometry ``w_ij | |mu_j,0 - mu_i,0| - |mu_j,t - mu_i,t| |``.
+
+Loss-weight scaling
+-------------------
+[1]_ weighs these 4, 4 and 2 against an L1 photometric loss on 640 x 360 images of
+scenes measured in metres, with ``lambda_w = 2000`` (1/m^2). At 96-128 px the same
+weights froze a small test scene: a world displacement moves five times fewer pixels,
+so the photometric gradient of a centre is five times weaker while the priors' are
+unchanged. Here the two distance priors are measured in *pixels*: residual lengths are
+divided by the world size of a pixel at the median depth of the Gaussians in the
+training cameras (``rho = median z / f``), so a one-pixel violation costs the same at
+every resolution and scene scale. Priors and photometric loss are both means (over the
+``N k`` pairs, over the pixels), so their balance does not change with the Gaussian
+count. ``lambda_w`` is expressed relative to the neighbour spacing, ``lambda_w =
+1 / (2 h^2)`` with h the median distance to the k-th neighbour. The default weights
+(`rigidity_weight` 0.02, `isometry_weight` 0.01 per pixel, `rotation_weight` 0.5) are the
+paper's 4 : 2 ratio at the pixel size of its setting (about 1/200 m at 3 m); they were
+chosen on the synthetic rigid scene and kept for the others.
+
+References
+----------
+.. [1] J. Luiten, G. Kopanas, B. Leibe, D. Ramanan, "Dynamic 3D Gaussians: Tracking by
+   Persistent Dynamic View Synthesis", 3DV 2024.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from motion4d.fourd.fitting import FitConfig, Progress, fit_static, run_fit, scene_extent
+from motion4d.fourd.gaussians import Gaussians
+from motion4d.fourd.initialization import initial_points
+from motion4d.fourd.model import MODELS, Model4D
+from motion4d.fourd.projection import quat_to_rotmat
+from motion4d.fourd.raster import RenderOutput
+from motion4d.fourd.static import static_fit_config
+from motion4d.types import Camera
+
+__all__ = ["DynamicGaussians", "neighbour_graph", "rigidity_losses"]
+
+
+def _qmul(a: Tensor, b: Tensor) -> Tensor:
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        dim=-1,
+    )
+
+
+def _unit(q: Tensor) -> Tensor:
+    return q / torch.linalg.vector_norm(q, dim=-1, keepdim=True).clamp_min(1e-12)
+
+
+def _conj(q: Tensor) -> Tensor:
+    return q * torch.tensor([1.0, -1.0, -1.0, -1.0], dtype=q.dtype)
+
+
+def neighbour_graph(means: np.ndarray, k: int = 20) -> tuple[Tensor, Tensor]:
+    """k nearest neighbours of each centre and weights ``exp(-d^2 / (2 h^2))`` ([1]_).
+
+    Parameters
+    ----------
+    means : ndarray of shape (N, 3)
+    k : int, default 20
+        At most N - 1.
+
+    Returns
+    -------
+    index : Tensor of shape (N, k), int64
+    weights : Tensor of shape (N, k)
+        h is the median distance to the k-th neighbour (``lambda_w = 1 / (2 h^2)``).
+    """
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(means, dtype=np.float64)
+    k = int(min(k, len(pts) - 1))
+    if k < 1:
+        raise ValueError(f"need at least 2 Gaussians for the neighbour graph; got {len(pts)}")
+    d, idx = cKDTree(pts).query(pts, k=k + 1)
+    d, idx = d[:, 1:], idx[:, 1:]
+    h = max(float(np.median(d[:, -1])), 1e-12)
+    w = np.exp(-(d**2) / (2 * h * h))
+    return torch.from_numpy(idx.astype(np.int64)), torch.from_numpy(w.astype(np.float32))
+
+
+def rigidity_losses(
+    means: Tensor,
+    quats: Tensor,
+    prev_means: Tensor,
+    prev_quats: Tensor,
+    first_means: Tensor,
+    neighbours: Tensor,
+    weights: Tensor,
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Local rigidity, rotation similarity and long-term isometry of [1]_ (section 4).
+
+    Parameters
+    ----------
+    means, quats : Tensor of shape (N, 3), (N, 4)
+        This time's centres and rotations (w, x, y, z).
+    prev_means, prev_quats : Tensor
+        The previous time's (constants).
+    first_means : Tensor of shape (N, 3)
+        The first time's centres (constants).
+    neighbours : Tensor of shape (N, k), int64
+    weights : Tensor of shape (N, k)
+
+    Returns
+    -------
+    rigidity, rotation, isometry : Tensor
+        Weighted means over the pairs; the two distance terms in the units of the means.
+    """
+    wsum = weights.sum()
+    q = _unit(quats)
+    qp = _unit(prev_quats)
+    rel_cur = means[neighbours] - means[:, None]
+    rel_prev = prev_means[neighbours] - prev_means[:, None]
+    # R_i,t-1 R_i,t^-1 maps this time's offsets back to the previous frame of i
+    rot = quat_to_rotmat(qp) @ quat_to_rotmat(q).transpose(-1, -2)
+    back = torch.einsum("nij,nkj->nki", rot, rel_cur)
+    rigid = (weights * torch.linalg.vector_norm(rel_prev - back, dim=-1)).sum() / wsum
+    qrel = _qmul(q, _conj(qp))
+    rotation = (
+        weights * torch.linalg.vector_norm(qrel[neighbours] - qrel[:, None], dim=-1)
+    ).sum() / wsum
+    d0 = torch.linalg.vector_norm(first_means[neighbours] - first_means[:, None], dim=-1)
+    dt = torch.linalg.vector_norm(rel_cur, dim=-1)
+    iso = (weights * (d0 - dt).abs()).sum() / wsum
+    return rigid, rotation, iso
+
+
+def _pixel_size(means: np.ndarray, cameras: tuple[Camera, ...]) -> float:
+    """World size of one pixel at the median depth of the centres in the cameras."""
+    zs, fs = [], []
+    for cam in cameras:
+        z = means @ cam.R[2] + cam.t[2]
+        z = z[z > 0]
+        if len(z):
+            zs.append(np.median(z))
+            fs.append(0.5 * (cam.K[0, 0] + cam.K[1, 1]))
+    if not zs:
+        return 1.0
+    return float(np.median(zs) / np.median(fs))
+
+
+class DynamicGaussians(Model4D):
+    """Dynamic 3D Gaussians of [1]_: per-time centres and rotations, shared appearance.
+
+    Parameters
+    ----------
+    base : Gaussians
+        Scales, opacities and colours (its means and quats are those of the first time).
+    means : Tensor of shape (T, N, 3)
+        Centres at the training times ``meta["times"]``.
+    quats : Tensor of shape (T, N, 4)
+    meta : dict, optional
+        See `Model4D.meta`.
+    """
+
+    model_type = "dynamic3d"
+
+    def __init__(
+        self, base: Gaussians, means: Tensor, quats: Tensor, meta: dict | None = None
+    ) -> None:
+        n = len(base)
+        if means.ndim != 3 or means.shape[1:] != (n, 3):
+            raise ValueError(f"means must have shape (T, {n}, 3); got {tuple(means.shape)}")
+        if tuple(quats.shape) != (means.shape[0], n, 4):
+            raise ValueError(
+                f"quats must have shape ({means.shape[0]}, {n}, 4); got {tuple(quats.shape)}"
+            )
+        self.base = base
+        self.track_means = means
+        self.track_quats = quats
+        self.meta = dict(meta or {})
+        self.meta.setdefault("times", [float(t) for t in np.linspace(0, 1, means.shape[0])])
+        if len(self.meta["times"]) != means.shape[0]:
+            raise ValueError(
+                f"meta times ({len(self.meta['times'])}) must match the means ({means.shape[0]})"
+            )
+
+    # -- the interface ---------------------------------------------------------------
+
+    def _state_at(self, t: float) -> tuple[Tensor, Tensor]:
+        times = self.times
+        t = self.check_time(t)
+        if len(times) == 1 or t <= times[0]:
+            return self.track_means[0], self.track_quats[0]
+        if t >= times[-1]:
+            return self.track_means[-1], self.track_quats[-1]
+        j = int(np.searchsorted(times, t, side="right"))
+        a = float((t - times[j - 1]) / (times[j] - times[j - 1]))
+        q0, q1 = _unit(self.track_quats[j - 1]), _unit(self.track_quats[j])
+        q1 = torch.where((q0 * q1).sum(-1, keepdim=True) < 0, -q1, q1)
+        means = (1 - a) * self.track_means[j - 1] + a * self.track_means[j]
+        return means, _unit((1 - a) * q0 + a * q1)
+
+    def gaussians_at(self, t: float) -> Gaussians:
+        """The Gaussians at time `t`: centres linear, rotations nlerp between training times."""
+        means, quats = self._state_at(t)
+        p = self.base.params
+        return Gaussians(
+            means.detach(),
+            p["scales"].detach(),
+            quats.detach(),
+            p["opacities"].detach(),
+            p["sh0"].detach(),
+            p["shN"].detach(),
+        )
+
+    def render(
+        self, camera: Camera, t: float = 0.0, *, background: Tensor | None = None
+    ) -> RenderOutput:
+        """Render `camera` at time `t` in [0, 1]."""
+        bg = self.background_tensor() if background is None else background
+        return self.gaussians_at(t).render(camera, background=bg)
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Shared parameters (gsplat layout) plus ``track_means`` / ``track_quats``."""
+        out = self.base.arrays()
+        out["track_means"] = self.track_means.detach().numpy().astype(np.float32)
+        out["track_quats"] = self.track_quats.detach().numpy().astype(np.float32)
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray], meta: dict) -> DynamicGaussians:
+        """Rebuild from `to_arrays` (ValueError when parts are missing or inconsistent)."""
+        for k in ("track_means", "track_quats"):
+            if k not in arrays:
+                raise ValueError(f"dynamic3d model is missing {k!r}")
+        base = Gaussians.from_arrays(arrays)
+        f = lambda a: torch.tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+        return cls(base, f(arrays["track_means"]), f(arrays["track_quats"]), meta)
+
+    # -- fitting ---------------------------------------------------------------------
+
+    @classmethod
+    def fit(
+        cls,
+        scene,
+        *,
+        iters: int = 2000,
+        seed: int = 0,
+        callback: Progress | None = None,
+        init: str = "auto",
+        num_init: int = 20000,
+        first_fraction: float = 0.4,
+        neighbours: int = 20,
+        rigidity_weight: float = 0.02,
+        rotation_weight: float = 0.5,
+        isometry_weight: float = 0.01,
+        lr_means: float = 1e-3,
+        lr_quats: float = 2e-3,
+        max_gaussians: int = 200_000,
+    ) -> DynamicGaussians:
+        """Fit to a `motion4d.fourd.data.SceneData` with two or more times.
+
+        Parameters
+        ----------
+        scene : SceneData
+        iters : int, default 2000
+            Total steps: `first_fraction` of them fit the first time (static 3DGS with
+            densification), the rest are shared equally by the later times.
+        seed : int, default 0
+        callback : callable, optional
+            ``callback(step, {"loss", "psnr", "num"})`` (steps counted over all times).
+        init : str, default "auto"
+            Start points of the first time (`motion4d.fourd.initialization.initial_points`).
+        num_init : int, default 20000
+        first_fraction : float, default 0.4
+        neighbours : int, default 20
+            k of the neighbour graph ([1]_ uses 20).
+        rigidity_weight, rotation_weight, isometry_weight : float
+            Prior weights, distances per pixel (see the module docstring).
+        lr_means, lr_quats : float, default 1e-3, 2e-3
+            Adam rates of the later times (centres: times the scene extent, decayed 100x
+            over each time's steps). Higher than [1]_'s because consecutive training
+            times here are far apart (a few frames, not 30 fps video).
+        max_gaussians : int, default 200000
+        """
+        times = scene.unique_times
+        if len(times) < 2:
+            raise ValueError(f"dynamic3d needs a scene with >= 2 times; got {len(times)}")
+        if not 0 < first_fraction < 1:
+            raise ValueError(f"first_fraction must be in (0, 1); got {first_fraction}")
+        n_first = max(int(first_fraction * iters), 1)
+        per_time = max((int(iters) - n_first) // (len(times) - 1), 1)
+        first = scene.at_time(times[0])
+        start = initial_points(first, method=init, num=num_init, rng=seed)
+        base = Gaussians.from_points(start.points, start.colors, rng=seed)
+        cfg0 = static_fit_config(
+            n_first, background=scene.background, seed=seed, max_gaussians=max_gaussians
+        )
+        res = fit_static(first.images, first.cameras, base, config=cfg0, callback=callback)
+        base = res.gaussians
+        m0 = base.params["means"].detach()
+        q0 = _unit(base.params["quats"].detach())
+        nb, w = neighbour_graph(m0.numpy(), neighbours)
+        rho = _pixel_size(m0.numpy().astype(np.float64), scene.cameras)
+        extent = scene_extent(scene.cameras)
+        bg = torch.tensor(scene.background, dtype=torch.float32)
+        colors_fixed = {k: base.params[k].detach() for k in ("scales", "opacities", "sh0", "shN")}
+        means_t, quats_t = [m0], [q0]
+        losses = list(res.losses)
+        offset = n_first
+        for k in range(1, len(times)):
+            if k == 1:
+                m_init, q_init = m0.clone(), q0.clone()
+            else:
+                m_init = 2 * means_t[-1] - means_t[-2]
+                q_init = _unit(_qmul(_qmul(quats_t[-1], _conj(quats_t[-2])), quats_t[-1]))
+            view = scene.at_time(times[k])
+            targets = torch.from_numpy(view.images)
+            params = {
+                "means": m_init.clone().requires_grad_(True),
+                "quats": q_init.clone().requires_grad_(True),
+            }
+            prev_m, prev_q = means_t[-1], quats_t[-1]
+
+            def render_view(i: int, params=params, view=view, targets=targets):
+                g = Gaussians(
+                    params["means"],
+                    colors_fixed["scales"],
+                    params["quats"],
+                    colors_fixed["opacities"],
+                    colors_fixed["sh0"],
+                    colors_fixed["shN"],
+                )
+                return g.render(view.cameras[i], background=bg), targets[i]
+
+            def priors(step: int, params=params, prev_m=prev_m, prev_q=prev_q):
+                rig, rot, iso = rigidity_losses(
+                    params["means"], params["quats"], prev_m, prev_q, m0, nb, w
+                )
+                return (
+                    rigidity_weight * rig / rho + rotation_weight * rot + isometry_weight * iso / rho
+                )
+
+            cfg = FitConfig(
+                iters=per_time,
+                lr_means=lr_means,
+                lr_means_final=lr_means / 100,
+                background=scene.background,
+                densify=None,
+                seed=seed + k,
+            )
+            groups = [
+                {"params": [params["means"]], "lr": lr_means * extent, "name": "means"},
+                {"params": [params["quats"]], "lr": lr_quats, "name": "quats"},
+            ]
+
+            def shifted(step, info, offset=offset):
+                if callback is not None:
+                    callback(offset + step, info)
+
+            losses += run_fit(
+                params,
+                groups,
+                len(view.images),
+                render_view,
+                cfg,
+                extent=extent,
+                extra_loss=priors,
+                callback=shifted,
+            )
+            offset += per_time
+            means_t.append(params["means"].detach())
+            quats_t.append(_unit(params["quats"].detach()))
+        meta: dict[str, Any] = {
+            "background": list(scene.background),
+            "width": scene.width,
+            "height": scene.height,
+            "times": [float(t) for t in times],
+            "scene": scene.name,
+            "iters": int(iters),
+            "iters_first": n_first,
+            "iters_per_time": per_time,
+            "init": start.source,
+            "pixel_size": rho,
+            "weights": [rigidity_weight, rotation_weight, isometry_weight],
+            "final_loss": losses[-1],
+        }
+        return cls(base, torch.stack(means_t), torch.stack(quats_t), meta)
+
+
+MODELS.register(
+    "dynamic3d",
+    DynamicGaussians,
+    summary="Dynamic 3D Gaussians (Luiten et al. 2024): per-time centres, rigidity priors",
+)
