@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from motion4d.fourd.gaussians import (
+from motion4d.fourd import (
     DensifyStrategy,
     FitConfig,
     Gaussians,

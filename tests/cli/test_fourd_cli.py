@@ -42,7 +42,9 @@ def test_synth_fit_render(scene, tmp_path, capsys):
     assert (scene / "transforms_train.json").is_file()
     out = tmp_path / "model"
     assert run(["fit4d", str(scene), "-o", str(out), "--model", "static", "--iters", "15"]) == 0
-    assert (out / "gaussians.ply").is_file() and (out / "model.npz").is_file()
+    assert (out / "ply" / "t0000.ply").is_file() and (out / "model.npz").is_file()
+    traj = np.load(out / "trajectories.npz")
+    assert traj["means"].ndim == 3 and traj["means"].shape[0] == len(traj["times"]) == 1
     renders = tmp_path / "renders"
     code = run(
         [

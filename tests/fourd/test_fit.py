@@ -3,13 +3,14 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from motion4d.fourd.gaussians import (  # noqa: E402
+from motion4d.fourd import (  # noqa: E402
+    MODELS,
     DensifyStrategy,
     FitConfig,
     Gaussians,
+    StaticModel,
     fit_static,
     load_model,
-    save_model,
 )
 from motion4d.fourd.losses import photometric_loss, ssim  # noqa: E402
 from motion4d.fourd.metrics import psnr, ssim_metric  # noqa: E402
@@ -76,7 +77,8 @@ def test_fit_static_improves_and_densifies():
 
     before = test_psnr()
     cfg = FitConfig(
-        iters=60, densify=DensifyStrategy(start=20, stop=50, every=15, grad_threshold=1e-4)
+        iters=60,
+        densify=DensifyStrategy(start=20, stop=50, every=15, grad_threshold=1e-4, reset_every=0),
     )
     res = fit_static(images, cams, g, config=cfg)
     assert res.gaussians is g
@@ -88,11 +90,13 @@ def test_fit_static_improves_and_densifies():
 def test_model_and_ply_round_trip(tmp_path):
     sc, pts, cols = _static_scene()
     g = Gaussians.from_points(pts, cols, sh_degree=1)
-    save_model(tmp_path / "m.npz", g, note="x")
-    back, meta = load_model(tmp_path / "m.npz")
-    assert meta == {"note": "x"}
+    g.params["shN"] = torch.randn_like(g.params["shN"]) * 0.1
+    StaticModel(g, {"note": "x"}).save(tmp_path / "m.npz")
+    back = load_model(tmp_path / "m.npz")
+    assert isinstance(back, StaticModel) and back.meta == {"note": "x"}
+    assert MODELS.get("static").function is StaticModel
     for k in g.params:
-        np.testing.assert_array_equal(back.params[k].numpy(), g.params[k].numpy())
+        np.testing.assert_array_equal(back.gaussians.params[k].numpy(), g.params[k].numpy())
     write_gaussian_ply(tmp_path / "g.ply", g.to_ply())
     g2 = Gaussians.from_ply(read_gaussian_ply(tmp_path / "g.ply"))
     cam = sc.train[0].camera
@@ -100,13 +104,20 @@ def test_model_and_ply_round_trip(tmp_path):
         np.testing.assert_allclose(g2.render(cam).color.numpy(), g.render(cam).color.numpy())
 
 
-def test_load_model_rejects_other_types(tmp_path):
+def test_load_model_rejects_other_types_and_nan(tmp_path):
     np.savez(tmp_path / "d.npz", model_type=np.array("dynamic"))
     with pytest.raises(ValueError, match="'dynamic' model"):
+        StaticModel.load(tmp_path / "d.npz")
+    with pytest.raises(ValueError, match="unknown 4D model 'dynamic'"):
         load_model(tmp_path / "d.npz")
     (tmp_path / "junk.npz").write_bytes(b"junk")
     with pytest.raises(ValueError, match="not a motion4d model"):
         load_model(tmp_path / "junk.npz")
+    g = Gaussians.random(([-1, -1, -1], [1, 1, 1]), 5, rng=0)
+    g.params["means"][2, 1] = float("nan")
+    StaticModel(g, {}).save(tmp_path / "nan.npz")
+    with pytest.raises(ValueError, match="NaN"):
+        load_model(tmp_path / "nan.npz")
 
 
 def test_random_init_and_bad_inputs():

@@ -102,8 +102,8 @@ def test_images_of_different_sizes(tmp_path):
     write_image(tmp_path / "b.png", np.zeros((7, 8, 3)))
     frames = [{"file_path": f"./{n}", "transform_matrix": np.eye(4).tolist()} for n in "ab"]
     p = _write(tmp_path, {"camera_angle_x": 0.8, "frames": frames})
-    with pytest.raises(ValueError, match="differs"):
-        read_transforms(p)
+    with pytest.raises(ValueError, match="expected 8x6 like the other frames"):
+        load_split_images(read_transforms(p))  # size of the first image, checked per image
     p = _write(tmp_path, {"camera_angle_x": 0.8, "w": 8, "h": 6, "frames": frames})
     with pytest.raises(ValueError, match="expected 8x6"):
         load_split_images(read_transforms(p))

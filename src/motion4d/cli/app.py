@@ -7,7 +7,7 @@ arguments, call the public library API and print or write results.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import TypeVar
 
@@ -86,23 +86,38 @@ def print_methods(registry: Mapping[str, object]) -> None:
         typer.echo(f"{name:<{width}}  {summary}".rstrip())
 
 
-def progress_iter(items: Iterable[T], *, description: str, total: int | None = None) -> Iterator[T]:
-    """Yield `items` while showing a rich progress bar on a terminal (quiet otherwise)."""
-    progress = Progress(
+def progress_iter(
+    items: Iterable[T],
+    *,
+    description: str,
+    total: int | None = None,
+    status: Callable[[], str] | None = None,
+) -> Iterator[T]:
+    """Yield `items` while showing a rich progress bar on a terminal (quiet otherwise).
+
+    `status`, when given, is called after each item; its text is shown after the bar
+    (for example the current loss and PSNR of a fit).
+    """
+    columns = [
         TextColumn("[bold]{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
         TimeRemainingColumn(),
-        console=err_console,
-        disable=not err_console.is_terminal,
-        transient=False,
+    ]
+    if status is not None:
+        columns.append(TextColumn("{task.fields[status]}"))
+    progress = Progress(
+        *columns, console=err_console, disable=not err_console.is_terminal, transient=False
     )
     with progress:
-        task = progress.add_task(description, total=total)
+        task = progress.add_task(description, total=total, status="")
         for item in items:
             yield item
-            progress.advance(task)
+            if status is not None:
+                progress.update(task, advance=1, status=status())
+            else:
+                progress.advance(task)
 
 
 def run(argv: list[str] | None = None) -> int:

@@ -1,4 +1,4 @@
-"""4D commands: ``synth-scene``, ``fit4d`` and ``render4d``."""
+"""4D commands: ``synth-scene``, ``fit4d``, ``render4d`` and ``export4d``."""
 
 from __future__ import annotations
 
@@ -50,129 +50,207 @@ def synth_scene(
     )
 
 
-def _init_points(split, images, *, per_view: int, seed: int):
-    """Coloured points from the training frames' depth maps; None when one has none."""
-    import numpy as np
+def _max_size(value: int | None) -> int | None:
+    if value is not None and value < 8:
+        raise UserError(f"--max-size must be >= 8 pixels; got {value}")
+    return value
 
-    from motion4d.fourd.gaussians import points_from_depth
 
-    depths = []
-    for fr, img in zip(split.frames, images, strict=True):
-        if fr.depth_path is None or not fr.depth_path.is_file():
-            return None
-        depth = np.load(fr.depth_path)
-        if depth.shape != img.shape[:2]:
-            raise UserError(f"depth map {str(fr.depth_path)!r} does not match its image size")
-        depths.append(depth)
-    cams = [fr.camera for fr in split.frames]
-    return points_from_depth(cams, depths, images, per_view=per_view, rng=seed)
+def _parse_size(value: str | None) -> tuple[int, int] | None:
+    if value is None:
+        return None
+    parts = value.lower().split("x")
+    if len(parts) != 2 or not all(p.isdigit() and int(p) > 0 for p in parts):
+        raise UserError(f"--size must be WIDTHxHEIGHT (e.g. 800x800); got {value!r}")
+    return int(parts[0]), int(parts[1])
 
 
 @app.command("fit4d")
 def fit4d(
-    scene_dir: Annotated[Path, typer.Argument(help="Scene folder with transforms_train.json.")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder for the model.")],
-    model: Annotated[str, typer.Option("--model", help="Model type (static).")] = "static",
+    scene_dir: Annotated[
+        Path | None,
+        typer.Argument(help="Scene folder (transforms_train.json or train_meta.json)."),
+    ] = None,
+    output: Annotated[
+        Path | None, typer.Option("-o", "--output", help="Output folder (new or empty).")
+    ] = None,
+    model: Annotated[
+        str, typer.Option("--model", help="Model type (see --list-models).")
+    ] = "static",
     iters: Annotated[int, typer.Option("--iters", help="Optimisation steps.")] = 2000,
-    init: Annotated[str, typer.Option("--init", help="auto, depth or random.")] = "auto",
-    num_init: Annotated[int, typer.Option("--num-init", help="Initial Gaussians.")] = 20000,
+    max_size: Annotated[
+        int | None, typer.Option("--max-size", help="Downscale images to this longer side (px).")
+    ] = None,
+    init: Annotated[
+        str, typer.Option("--init", help="auto, points, depth, triangulate or frustum.")
+    ] = "auto",
+    num_init: Annotated[int, typer.Option("--num-init", help="Most initial Gaussians.")] = 20000,
     seed: Annotated[int, typer.Option("--seed")] = 0,
+    list_models: Annotated[
+        bool, typer.Option("--list-models", help="List model types and exit.")
+    ] = False,
 ) -> None:
-    """Fit a Gaussian model to a scene; writes OUT/gaussians.ply and OUT/model.npz."""
-    import numpy as np
+    """Fit a 4D model; writes OUT/model.npz, OUT/trajectories.npz and OUT/ply/*.ply."""
+    from motion4d.cli.app import check_output_dir, print_methods
+    from motion4d.fourd import INIT_METHODS, MODELS
+    from motion4d.fourd.data import load_scene
 
-    from motion4d.fourd.gaussians import (
-        DensifyStrategy,
-        FitConfig,
-        Gaussians,
-        fit_static,
-        save_model,
-    )
-    from motion4d.io.ply import write_gaussian_ply
-    from motion4d.io.scene import find_transforms, load_split_images, read_transforms
-
-    if model != "static":
-        raise UserError(f"--model must be 'static'; got {model!r}")
-    if init not in ("auto", "depth", "random"):
-        raise UserError(f"--init must be auto, depth or random; got {init!r}")
+    if list_models:
+        print_methods(MODELS)
+        return
+    if scene_dir is None or output is None:
+        raise UserError("fit4d needs a scene folder and -o / --output")
+    try:
+        cls = MODELS.get(model).function
+        if init != "auto":
+            INIT_METHODS.get(init)
+    except ValueError as err:
+        raise UserError(f"--{'model' if model not in MODELS else 'init'}: {err}") from None
     if iters < 1:
         raise UserError(f"--iters must be >= 1; got {iters}")
-    if output.exists() and not output.is_dir():
-        raise UserError(f"output {str(output)!r} is not a folder")
-    split = read_transforms(find_transforms(scene_dir, "train"))
-    images = load_split_images(split)
-    cams = [f.camera for f in split.frames]
-    pc = None
-    if init in ("auto", "depth"):
-        pc = _init_points(split, images, per_view=max(num_init // len(cams), 1), seed=seed)
-        if pc is None and init == "depth":
-            raise UserError("--init depth needs depth_file_path for every training frame")
-    if pc is not None:
-        gauss = Gaussians.from_points(*pc, rng=seed)
-    else:
-        centres = np.array([-(c.R.T @ c.t) for c in cams])
-        r = np.linalg.norm(centres - centres.mean(0), axis=1).max()
-        lo, hi = centres.mean(0) - r, centres.mean(0) + r
-        gauss = Gaussians.random((lo, hi), num_init, rng=seed)
-    stop = int(0.6 * iters)
-    cfg = FitConfig(
-        iters=iters, seed=seed, densify=DensifyStrategy(start=min(100, stop), stop=stop, every=100)
+    if num_init < 2:
+        raise UserError(f"--num-init must be >= 2; got {num_init}")
+    check_output_dir(output)
+    if output.is_dir() and any(output.iterdir()):
+        raise UserError(f"output folder {str(output)!r} exists and is not empty")
+    scene = load_scene(scene_dir, "train", max_size=_max_size(max_size))
+    cls.check_scene(scene)
+    info = {"loss": float("nan"), "psnr": float("nan"), "num": 0}
+    bar = progress_iter(
+        range(iters),
+        description=f"fit4d {model}",
+        total=iters,
+        status=lambda: f"loss {info['loss']:.4f}  PSNR {info['psnr']:.2f} dB  N {info['num']}",
     )
-    bar = progress_iter(range(iters), description="fit4d", total=iters)
 
-    def tick(step: int, loss: float) -> None:
+    def tick(step: int, stats: dict) -> None:
+        info.update(stats)
         next(bar, None)
 
-    result = fit_static(images, cams, gauss, config=cfg, callback=tick)
+    fitted = cls.fit(scene, iters=iters, seed=seed, callback=tick, init=init, num_init=num_init)
     for _ in bar:
         pass
-    output.mkdir(parents=True, exist_ok=True)
-    write_gaussian_ply(output / "gaussians.ply", result.gaussians.to_ply())
-    save_model(
-        output / "model.npz",
-        result.gaussians,
-        scene=str(scene_dir),
-        iters=iters,
-        width=split.width,
-        height=split.height,
-        background=list(cfg.background),
-    )
+    fitted.meta.setdefault("scene", str(scene_dir))
+    fitted.meta["max_size"] = max_size
+    write_model_outputs(output, fitted)
+    n = len(fitted.gaussians_at(float(fitted.times[0])))
     console.print(
-        f"fitted {len(result.gaussians)} Gaussians, final loss "
-        f"{result.losses[-1]:.4f}; wrote {output}/gaussians.ply and model.npz",
+        f"fitted {model} ({n} Gaussians, {scene.width}x{scene.height} px, "
+        f"{len(fitted.times)} times), final PSNR {info['psnr']:.2f} dB; wrote {output}",
         highlight=False,
     )
+
+
+def write_model_outputs(output: Path, model) -> None:
+    """OUT/model.npz, OUT/trajectories.npz (means (T, N, 3), times (T,)), OUT/ply/*.ply."""
+    import numpy as np
+
+    from motion4d.io.atomic import atomic_path
+    from motion4d.io.ply import write_gaussian_ply
+
+    means, times = model.trajectories()
+    output.mkdir(parents=True, exist_ok=True)
+    (output / "ply").mkdir(exist_ok=True)
+    for i, t in enumerate(times):
+        write_gaussian_ply(output / "ply" / f"t{i:04d}.ply", model.gaussians_at(float(t)).to_ply())
+    with atomic_path(output / "trajectories.npz") as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, means=means.astype(np.float32), times=times)
+    model.save(output / "model.npz")
+
+
+def _render_name(file_path: str) -> Path:
+    rel = Path(file_path)
+    if rel.is_absolute() or ".." in rel.parts:
+        raise UserError(f"file_path {file_path!r} must be relative, without '..'")
+    if rel.suffix.lower() in (".png", ".jpg", ".jpeg", ".webp", ".exr"):
+        return rel.with_suffix(".png")
+    return rel.with_name(rel.name + ".png")
 
 
 @app.command("render4d")
 def render4d(
     model_dir: Annotated[Path, typer.Argument(help="Folder written by fit4d (or a model.npz).")],
-    transforms: Annotated[Path, typer.Option("--transforms", help="transforms_*.json to render.")],
+    transforms: Annotated[
+        Path, typer.Option("--transforms", help="transforms_*.json or *_meta.json to render.")
+    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder for the PNGs.")],
+    model: Annotated[
+        str | None, typer.Option("--model", help="Expected model type (refuses others).")
+    ] = None,
+    time: Annotated[
+        float | None, typer.Option("--time", help="Render every camera at this time in [0, 1].")
+    ] = None,
+    max_size: Annotated[
+        int | None, typer.Option("--max-size", help="Render at this longer side (px).")
+    ] = None,
+    size: Annotated[
+        str | None, typer.Option("--size", help="WIDTHxHEIGHT when the file does not say.")
+    ] = None,
 ) -> None:
-    """Render a fitted model at every camera and time of a transforms file."""
+    """Render a fitted model at every camera and time of a transforms / meta file."""
     import torch
 
-    from motion4d.fourd.gaussians import load_model
+    from motion4d.cli.app import check_output_dir
+    from motion4d.fourd import load_model
+    from motion4d.fourd.data import load_cameras
     from motion4d.io.image import write_image
-    from motion4d.io.scene import read_transforms
 
-    path = model_dir / "model.npz" if model_dir.is_dir() else model_dir
-    gauss, meta = load_model(path)
-    split = read_transforms(transforms, check_images=False)
-    bg = torch.tensor(meta.get("background", [0.0, 0.0, 0.0]), dtype=torch.float32)
-    targets = []
-    for fr in split.frames:
-        rel = Path(fr.file_path)
-        if rel.is_absolute() or ".." in rel.parts:
-            raise UserError(f"file_path {fr.file_path!r} must be relative, without '..'")
-        name = rel if rel.suffix.lower() == ".png" else rel.with_name(rel.name + ".png")
-        targets.append(output / name)
-    for fr, target in progress_iter(
-        zip(split.frames, targets, strict=True), description="render4d", total=len(targets)
+    fitted = load_model(model_dir, model)
+    if time is not None:
+        fitted.check_time(time)
+    split, cams = load_cameras(transforms, max_size=_max_size(max_size), size=_parse_size(size))
+    check_output_dir(output)
+    targets = [output / _render_name(fr.file_path) for fr in split.frames]
+    for fr, cam, target in progress_iter(
+        zip(split.frames, cams, targets, strict=True), description="render4d", total=len(targets)
     ):
+        t = fr.time if time is None else time
         with torch.no_grad():
-            img = gauss.render(fr.camera, background=bg).color.clamp(0, 1).numpy()
+            img = fitted.render(cam, t).color.clamp(0, 1).numpy()
         target.parent.mkdir(parents=True, exist_ok=True)
         write_image(target, img)
-    console.print(f"rendered {len(targets)} frames to {output}", highlight=False)
+    console.print(
+        f"rendered {len(targets)} frames ({cams[0].width}x{cams[0].height} px) to {output}",
+        highlight=False,
+    )
+
+
+@app.command("export4d")
+def export4d(
+    model_dir: Annotated[Path, typer.Argument(help="Folder written by fit4d (or a model.npz).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output file (npz) or folder.")],
+    fmt: Annotated[
+        str, typer.Option("--format", help="ply-sequence (a folder of PLYs) or npz.")
+    ] = "npz",
+    num_times: Annotated[
+        int | None,
+        typer.Option("--num-times", help="Sample this many times in [0, 1] (default: training)."),
+    ] = None,
+) -> None:
+    """Export a model's motion: Gaussians per time as PLYs, or particles as npz."""
+    import numpy as np
+
+    from motion4d._validate import check_choice
+    from motion4d.cli.app import check_output_dir
+    from motion4d.fourd import load_model
+    from motion4d.io.atomic import atomic_path, check_output_path
+    from motion4d.io.ply import write_gaussian_ply
+
+    check_choice(fmt, ("ply-sequence", "npz"), "--format")
+    if num_times is not None and num_times < 1:
+        raise UserError(f"--num-times must be >= 1; got {num_times}")
+    fitted = load_model(model_dir)
+    times = None if num_times is None else np.linspace(0.0, 1.0, num_times)
+    if fmt == "npz":
+        check_output_path(output)
+        means, ts = fitted.trajectories(times)
+        with atomic_path(output) as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, means=means.astype(np.float32), times=ts, model_type=fitted.model_type)
+        console.print(f"wrote {means.shape[1]} particles at {len(ts)} times to {output}")
+        return
+    check_output_dir(output)
+    ts = fitted.times if times is None else times
+    output.mkdir(exist_ok=True)
+    for i, t in enumerate(ts):
+        write_gaussian_ply(output / f"t{i:04d}.ply", fitted.gaussians_at(float(t)).to_ply())
+    console.print(f"wrote {len(ts)} PLY files to {output}", highlight=False)

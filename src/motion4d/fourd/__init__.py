@@ -1,4 +1,4 @@
-"""4D scene models: differentiable Gaussian splatting on the CPU, static 3DGS fitting.
+"""4D scene models: differentiable Gaussian splatting on the CPU, the model registry.
 
 Needs torch (the ``[4d]`` extra); importing this subpackage without it raises
 `ImportError` with the install command.
@@ -17,19 +17,29 @@ try:
 except ImportError as err:  # pragma: no cover - exercised only without torch
     raise ImportError("motion4d.fourd requires torch: pip install 'motion4d[4d]'") from err
 
-from motion4d.fourd.gaussians import (
-    MODEL_TYPE,
-    DensifyStrategy,
+from motion4d.fourd.data import SceneData, load_scene, scale_camera
+from motion4d.fourd.densify import DensifyStrategy
+from motion4d.fourd.fitting import (
     FitConfig,
     FitResult,
-    Gaussians,
     fit_static,
-    load_model,
+    gaussian_param_groups,
+    run_fit,
+    scene_extent,
+)
+from motion4d.fourd.gaussians import PARAM_NAMES, Gaussians
+from motion4d.fourd.initialization import (
+    INIT_METHODS,
+    InitPoints,
+    common_view_points,
+    initial_points,
     points_from_depth,
-    save_model,
+    triangulate_views,
 )
 from motion4d.fourd.losses import l1_loss, photometric_loss, ssim
 from motion4d.fourd.metrics import covisibility_mask, psnr, ssim_metric
+from motion4d.fourd.model import MODELS, Model4D, load_model
+from motion4d.fourd.model_io import model_type_of, read_model_file, write_model_file
 from motion4d.fourd.projection import (
     Projected,
     RasterConfig,
@@ -40,24 +50,36 @@ from motion4d.fourd.projection import (
     quat_to_rotmat,
 )
 from motion4d.fourd.raster import BACKENDS, RenderOutput, composite, rasterize
+from motion4d.fourd.static import StaticModel, static_fit_config
 
 __all__ = [
     "BACKENDS",
-    "MODEL_TYPE",
+    "INIT_METHODS",
+    "MODELS",
+    "PARAM_NAMES",
     "DensifyStrategy",
     "FitConfig",
     "FitResult",
     "Gaussians",
+    "InitPoints",
+    "Model4D",
     "Projected",
     "RasterConfig",
     "RenderOutput",
+    "SceneData",
+    "StaticModel",
+    "common_view_points",
     "composite",
     "covariance_3d",
     "covisibility_mask",
     "eval_sh",
     "fit_static",
+    "gaussian_param_groups",
+    "initial_points",
     "l1_loss",
     "load_model",
+    "load_scene",
+    "model_type_of",
     "num_sh_bases",
     "photometric_loss",
     "points_from_depth",
@@ -65,7 +87,13 @@ __all__ = [
     "psnr",
     "quat_to_rotmat",
     "rasterize",
-    "save_model",
+    "read_model_file",
+    "run_fit",
+    "scale_camera",
+    "scene_extent",
     "ssim",
     "ssim_metric",
+    "static_fit_config",
+    "triangulate_views",
+    "write_model_file",
 ]

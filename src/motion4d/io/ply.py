@@ -24,7 +24,7 @@ import numpy as np
 
 from motion4d.io.atomic import atomic_path
 
-__all__ = ["GaussianPly", "read_gaussian_ply", "write_gaussian_ply"]
+__all__ = ["GaussianPly", "read_gaussian_ply", "read_ply_vertices", "write_gaussian_ply"]
 
 _PLY_TYPES = {
     "char": "i1",
@@ -147,15 +147,15 @@ def write_gaussian_ply(path: str | os.PathLike[str], gaussians: GaussianPly) -> 
         tmp.write_bytes(header.encode("ascii") + np.ascontiguousarray(cols).tobytes())
 
 
-def read_gaussian_ply(path: str | os.PathLike[str]) -> GaussianPly:
-    """Read a 3DGS PLY file (binary little/big endian or ASCII).
+def read_ply_vertices(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """The ``vertex`` element of a PLY file (binary little/big endian or ASCII) by property.
 
     Raises
     ------
     FileNotFoundError
         If the file does not exist.
     ValueError
-        If it is not a PLY file, lacks a required property, or its body is truncated.
+        If it is not a PLY file, has list properties, or its body is truncated.
     """
     p = Path(path)
     if not p.is_file():
@@ -206,19 +206,6 @@ def read_gaussian_ply(path: str | os.PathLike[str]) -> GaussianPly:
     names = [nm for nm, _ in props]
     if len(set(names)) != len(names):
         raise ValueError(f"{str(p)!r}: duplicate PLY property names")
-    rest_names = sorted(
-        (nm for nm in names if nm.startswith("f_rest_")),
-        key=lambda s: int(s[7:]) if s[7:].isdigit() else -1,
-    )
-    k3 = len(rest_names)
-    if k3 % 3 or k3 // 3 not in (0, 3, 8, 15) or rest_names != [f"f_rest_{i}" for i in range(k3)]:
-        raise ValueError(
-            f"{str(p)!r}: f_rest_* properties must be f_rest_0..f_rest_(3K-1), K in 0, 3, 8, 15"
-        )
-    required = [nm for nm in _names(k3 // 3) if nm not in ("nx", "ny", "nz")]
-    missing = [nm for nm in required if nm not in names]
-    if missing:
-        raise ValueError(f"{str(p)!r}: PLY is missing the properties {', '.join(missing)}")
     if fmt == "ascii":
         try:
             flat = np.array(body.decode("ascii").split()[: n * len(props)], dtype=np.float64)
@@ -237,6 +224,36 @@ def read_gaussian_ply(path: str | os.PathLike[str]) -> GaussianPly:
             )
         rec = np.frombuffer(body, dtype=dtype, count=n)
         table = {nm: rec[nm] for nm in names}
+    return table
+
+
+def read_gaussian_ply(path: str | os.PathLike[str]) -> GaussianPly:
+    """Read a 3DGS PLY file (binary little/big endian or ASCII).
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ValueError
+        If it is not a PLY file, lacks a required property, or its body is truncated.
+    """
+    p = Path(path)
+    table = read_ply_vertices(p)
+    names = list(table)
+    n = len(next(iter(table.values()))) if table else 0
+    rest_names = sorted(
+        (nm for nm in names if nm.startswith("f_rest_")),
+        key=lambda s: int(s[7:]) if s[7:].isdigit() else -1,
+    )
+    k3 = len(rest_names)
+    if k3 % 3 or k3 // 3 not in (0, 3, 8, 15) or rest_names != [f"f_rest_{i}" for i in range(k3)]:
+        raise ValueError(
+            f"{str(p)!r}: f_rest_* properties must be f_rest_0..f_rest_(3K-1), K in 0, 3, 8, 15"
+        )
+    required = [nm for nm in _names(k3 // 3) if nm not in ("nx", "ny", "nz")]
+    missing = [nm for nm in required if nm not in names]
+    if missing:
+        raise ValueError(f"{str(p)!r}: PLY is missing the properties {', '.join(missing)}")
     col = lambda *ks: np.stack([np.asarray(table[k], np.float32) for k in ks], axis=1)  # noqa: E731
     k = k3 // 3
     rest = col(*rest_names).reshape(n, 3, k).transpose(0, 2, 1) if k else np.zeros((n, 0, 3))

@@ -39,7 +39,10 @@ __all__ = [
     "SceneSplit",
     "find_transforms",
     "load_split_images",
+    "read_rgba",
+    "read_scene_points",
     "read_transforms",
+    "safe_path",
     "write_transforms",
 ]
 
@@ -141,8 +144,23 @@ def _image_size(path: Path) -> tuple[int, int]:
     return int(img.shape[1]), int(img.shape[0])
 
 
-def _resolve_image(root: Path, file_path: str) -> Path:
-    p = root / file_path
+def safe_path(root: Path, rel: str, where: str) -> Path:
+    """`rel` resolved under the scene folder `root`; ValueError if it would escape it."""
+    q = Path(rel)
+    if q.is_absolute() or ".." in q.parts:
+        raise ValueError(
+            f"{where}: path {rel!r} must be relative to the scene folder, without '..'"
+        )
+    p = root / q
+    try:
+        p.resolve().relative_to(root.resolve())
+    except ValueError:
+        raise ValueError(f"{where}: path {rel!r} leaves the scene folder") from None
+    return p
+
+
+def _resolve_image(root: Path, file_path: str, where: str = "scene") -> Path:
+    p = safe_path(root, file_path, where)
     if p.suffix.lower() in _IMAGE_SUFFIXES:
         return p
     return p.with_name(p.name + ".png")
@@ -189,7 +207,27 @@ def _camera(intr: dict[str, float], c2w: np.ndarray, size: tuple[int, int], wher
     return camera_from_c2w(c2w, K, w, h, convention="opengl")
 
 
-def read_transforms(path: str | os.PathLike[str], *, check_images: bool = True) -> SceneSplit:
+def _fallback_size(p: Path, size: tuple[int, int] | None) -> tuple[int, int] | None:
+    """Image size for a file without ``w``/``h`` whose images are absent."""
+    if size is not None:
+        w, h = (int(v) for v in size)
+        return w, h
+    train = p.parent / "transforms_train.json"
+    if train.is_file() and train != p:
+        try:
+            sp = read_transforms(train, check_images=False)
+        except (ValueError, FileNotFoundError):
+            return None
+        return sp.width, sp.height
+    return None
+
+
+def read_transforms(
+    path: str | os.PathLike[str],
+    *,
+    check_images: bool = True,
+    size: tuple[int, int] | None = None,
+) -> SceneSplit:
     """Read and validate one ``transforms*.json`` file ([1]_, [2]_).
 
     Parameters
@@ -198,7 +236,11 @@ def read_transforms(path: str | os.PathLike[str], *, check_images: bool = True) 
         The JSON file; image paths are resolved relative to its folder.
     check_images : bool, default True
         Require every image file to exist (sizes are checked by `load_split_images`).
-        Without it, the image size must be in the file (``w``, ``h``).
+    size : (int, int), optional
+        ``(width, height)`` when the file has no ``w`` / ``h`` (real D-NeRF files carry
+        only ``camera_angle_x``): otherwise the size of the first image that exists,
+        else that of ``transforms_train.json`` beside the file, as D-NeRF and
+        nerfstudio loaders do.
 
     Returns
     -------
@@ -210,7 +252,8 @@ def read_transforms(path: str | os.PathLike[str], *, check_images: bool = True) 
         If the file (or, with `check_images`, an image) is missing.
     ValueError
         If the JSON is malformed, a key is missing, a matrix is not an invertible
-        rigid transform, a time is outside [0, 1] or the intrinsics are invalid.
+        rigid transform, a time is outside [0, 1], the intrinsics are invalid or a
+        path leaves the scene folder.
     """
     p = Path(path)
     if not p.is_file():
@@ -251,31 +294,40 @@ def read_transforms(path: str | os.PathLike[str], *, check_images: bool = True) 
         if not 0.0 <= time <= 1.0:
             raise ValueError(f"{where} time must be in [0, 1]; got {time}")
         intr = _intrinsics(fr, base, where)
-        image_path = _resolve_image(root, fr["file_path"])
+        image_path = _resolve_image(root, fr["file_path"], where)
+        if check_images and not image_path.is_file():
+            raise FileNotFoundError(f"{where}: image file not found: {str(image_path)!r}")
         if "w" in intr and "h" in intr:
-            size = (int(intr["w"]), int(intr["h"]))
-            if check_images and not image_path.is_file():
-                raise FileNotFoundError(f"{where}: image file not found: {str(image_path)!r}")
-        elif check_images:
-            size = _image_size(image_path)
+            fsize = (int(intr["w"]), int(intr["h"]))
+        elif size0 is not None:
+            fsize = size0  # one size per split; load_split_images checks every image
+        elif image_path.is_file():
+            fsize = _image_size(image_path)
         else:
-            raise ValueError(f"{where}: image size unknown (no 'w'/'h' and images not read)")
-        if size[0] <= 0 or size[1] <= 0:
-            raise ValueError(f"{where} image size must be positive; got {size}")
+            fb = _fallback_size(p, size)
+            if fb is None:
+                raise ValueError(
+                    f"{where}: image size unknown (no 'w'/'h', no image, no training split;"
+                    " give the size)"
+                )
+            fsize = fb
+        if fsize[0] <= 0 or fsize[1] <= 0:
+            raise ValueError(f"{where} image size must be positive; got {fsize}")
         if size0 is None:
-            size0 = size
-        elif size != size0:
-            raise ValueError(f"{where} image size {size} differs from the first frame's {size0}")
+            size0 = fsize
+        elif fsize != size0:
+            raise ValueError(f"{where} image size {fsize} differs from the first frame's {size0}")
+        size_ = fsize
         view = fr.get("view")
         frames.append(
             SceneFrame(
                 file_path=fr["file_path"],
                 image_path=image_path,
-                camera=_camera(intr, c2w, size, where),
+                camera=_camera(intr, c2w, size_, where),
                 time=time,
                 view=int(view) if isinstance(view, int) and not isinstance(view, bool) else None,
-                depth_path=root / fr["depth_file_path"] if "depth_file_path" in fr else None,
-                flow_path=root / fr["flow_file_path"] if "flow_file_path" in fr else None,
+                depth_path=_extra_path(root, fr, "depth_file_path", where),
+                flow_path=_extra_path(root, fr, "flow_file_path", where),
             )
         )
     assert size0 is not None
@@ -283,8 +335,56 @@ def read_transforms(path: str | os.PathLike[str], *, check_images: bool = True) 
     return SceneSplit(p, tuple(frames), size0[0], size0[1], meta)
 
 
-def load_split_images(split: SceneSplit) -> np.ndarray:
-    """Read every image of a split as float32 RGB.
+def _extra_path(root: Path, fr: dict, key: str, where: str) -> Path | None:
+    if key not in fr:
+        return None
+    if not isinstance(fr[key], str) or not fr[key]:
+        raise ValueError(f"{where} {key} must be a non-empty string")
+    return safe_path(root, fr[key], where)
+
+
+def read_rgba(path: Path) -> np.ndarray:
+    """An image file as float32 RGBA in [0, 1] (alpha 1 where the file has none)."""
+    import cv2
+
+    data = np.fromfile(path, dtype=np.uint8) if path.is_file() else None
+    if data is None:
+        raise FileNotFoundError(f"no such image file: {str(path)!r}")
+    if data.size == 0:
+        raise ValueError(f"{str(path)!r} is empty")
+    raw = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise ValueError(f"{str(path)!r} is not a readable image (corrupt or unsupported format)")
+    scale = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(raw.dtype, 1.0)
+    img = raw.astype(np.float32) / scale
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, axis=2)
+    if img.shape[2] == 3:
+        img = np.concatenate([img[..., ::-1], np.ones_like(img[..., :1])], axis=2)
+    elif img.shape[2] == 4:
+        img = np.concatenate([img[..., 2::-1], img[..., 3:]], axis=2)
+    else:
+        raise ValueError(f"{str(path)!r} has {img.shape[2]} channels; expected 1, 3 or 4")
+    if not np.isfinite(img).all():
+        raise ValueError(f"{str(path)!r} holds NaN or infinite values")
+    return np.clip(img, 0.0, 1.0)
+
+
+def load_split_images(
+    split: SceneSplit,
+    *,
+    background: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    size: tuple[int, int] | None = None,
+) -> np.ndarray:
+    """Read every image of a split as float32 RGB, RGBA composited on `background`.
+
+    Parameters
+    ----------
+    split : SceneSplit
+    background : tuple of float, default white
+        ``rgb * alpha + background * (1 - alpha)``, as D-NeRF evaluates its scenes.
+    size : (int, int), optional
+        ``(height, width)`` to downscale to (area averaging); the split's size otherwise.
 
     Returns
     -------
@@ -295,20 +395,83 @@ def load_split_images(split: SceneSplit) -> np.ndarray:
     ValueError
         If an image's size differs from the split's.
     """
-    from motion4d.io.image import read_image
+    import cv2
 
-    out = np.empty((len(split.frames), split.height, split.width, 3), dtype=np.float32)
+    h, w = (split.height, split.width) if size is None else (int(size[0]), int(size[1]))
+    bg = np.asarray(background, dtype=np.float32).reshape(3)
+    out = np.empty((len(split.frames), h, w, 3), dtype=np.float32)
     for i, fr in enumerate(split.frames):
-        img = read_image(fr.image_path)
-        if img.ndim == 2:
-            img = np.repeat(img[..., None], 3, axis=2)
+        img = read_rgba(fr.image_path)
         if img.shape[:2] != (split.height, split.width):
             raise ValueError(
                 f"image {str(fr.image_path)!r} has size {img.shape[1]}x{img.shape[0]}; "
                 f"expected {split.width}x{split.height} like the other frames"
             )
-        out[i] = img
+        rgb = img[..., :3] * img[..., 3:] + bg * (1.0 - img[..., 3:])
+        if (h, w) != rgb.shape[:2]:
+            rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+        out[i] = rgb
     return out
+
+
+def read_scene_points(split: SceneSplit) -> tuple[np.ndarray, np.ndarray] | None:
+    """The point cloud shipped with a scene, as nerfstudio finds it ([2]_).
+
+    Looked for, in order: the PLY named by ``ply_file_path`` in the transforms file,
+    ``points3D.ply`` / ``sparse_pc.ply`` beside it, a COLMAP text model's
+    ``points3D.txt`` (in the folder, ``sparse/0/`` or ``colmap/sparse/0/``).
+
+    Returns
+    -------
+    (points (P, 3), colors (P, 3) in [0, 1]) or None
+        Colours are grey where the file has none.
+    """
+    root = split.path.parent
+    cands: list[Path] = []
+    if isinstance(split.meta.get("ply_file_path"), str):
+        cands.append(safe_path(root, split.meta["ply_file_path"], split.path.name))
+    cands += [root / "points3D.ply", root / "sparse_pc.ply"]
+    for q in cands:
+        if q.is_file():
+            from motion4d.io.ply import read_ply_vertices
+
+            tab = read_ply_vertices(q)
+            if not all(k in tab for k in "xyz"):
+                raise ValueError(f"{str(q)!r} has no x, y, z vertex properties")
+            pts = np.column_stack([tab[k] for k in "xyz"]).astype(np.float64)
+            if all(k in tab for k in ("red", "green", "blue")):
+                col = np.column_stack([tab[k] for k in ("red", "green", "blue")]) / 255.0
+            else:
+                col = np.full_like(pts, 0.5)
+            return _check_cloud(pts, col, q)
+    for sub in ("", "sparse/0", "colmap/sparse/0"):
+        q = root / sub / "points3D.txt"
+        if q.is_file():
+            return _read_colmap_points(q)
+    return None
+
+
+def _check_cloud(pts: np.ndarray, col: np.ndarray, q: Path) -> tuple[np.ndarray, np.ndarray]:
+    if len(pts) < 2 or not np.isfinite(pts).all():
+        raise ValueError(f"{str(q)!r} must hold at least 2 finite points")
+    return pts, np.clip(col.astype(np.float64), 0.0, 1.0)
+
+
+def _read_colmap_points(q: Path) -> tuple[np.ndarray, np.ndarray]:
+    """COLMAP ``points3D.txt``: ``POINT3D_ID X Y Z R G B ERROR TRACK[]`` per line."""
+    rows = []
+    for line in q.read_text(encoding="utf-8", errors="replace").splitlines():
+        if not line.strip() or line.startswith("#"):
+            continue
+        parts = line.split()
+        try:
+            rows.append([float(v) for v in parts[1:7]])
+        except ValueError:
+            raise ValueError(f"{str(q)!r}: bad points3D line {line[:40]!r}") from None
+        if len(rows[-1]) != 6:
+            raise ValueError(f"{str(q)!r}: bad points3D line {line[:40]!r}")
+    arr = np.array(rows, dtype=np.float64).reshape(-1, 6)
+    return _check_cloud(arr[:, :3], arr[:, 3:] / 255.0, q)
 
 
 def write_transforms(
