@@ -63,8 +63,12 @@ def test_synth_fit_render(scene, tmp_path, capsys):
 
 
 def test_errors_one_line_exit_2(scene, tmp_path, capsys):
-    assert run(["fit4d", str(scene), "-o", str(tmp_path / "o"), "--model", "gauss4d"]) == 2
+    assert run(["fit4d", str(scene), "-o", str(tmp_path / "o"), "--model", "gauss5d"]) == 2
     assert "--model" in capsys.readouterr().err
+    # a registered dynamic model on a scene of one time: one line, exit 2, no output
+    assert run(["fit4d", str(scene), "-o", str(tmp_path / "o"), "--model", "gauss4d"]) == 2
+    assert "2 times" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
     assert run(["synth-scene", "-o", str(scene)]) == 2
     assert "not empty" in capsys.readouterr().err
     other = tmp_path / "other.npz"
@@ -93,3 +97,20 @@ def test_errors_one_line_exit_2(scene, tmp_path, capsys):
     assert run(["fit4d", str(bad), "-o", str(tmp_path / "o2")]) == 2
     assert "time" in capsys.readouterr().err
     assert not (tmp_path / "o2").exists()
+
+
+@pytest.mark.parametrize("model", ["dynamic3d", "gauss4d"])
+def test_dynamic_models_fit_render_export(model, tmp_path):
+    root = tmp_path / "dyn"
+    args = ["synth-scene", "-o", str(root), "--scene", "rigid", "--views", "2"]
+    assert run([*args, "--frames", "2", "--size", "16"]) == 0
+    out = tmp_path / "model"
+    assert run(["fit4d", str(root), "-o", str(out), "--model", model, "--iters", "12"]) == 0
+    traj = np.load(out / "trajectories.npz")
+    assert traj["means"].shape[0] == len(traj["times"]) == 2
+    assert np.isfinite(traj["means"]).all()
+    renders = tmp_path / "renders"
+    test = root / "transforms_test.json"
+    assert run(["render4d", str(out), "--transforms", str(test), "-o", str(renders)]) == 0
+    frames = json.loads(test.read_text())["frames"]
+    assert all((renders / (fr["file_path"][2:] + ".png")).is_file() for fr in frames)

@@ -13,6 +13,7 @@ from motion4d.geometry.motion_fields import (
     particles_to_grid,
     particles_to_rigid,
     rigid_to_particles,
+    trajectory_error,
 )
 from motion4d.geometry.rotations import axis_angle_to_matrix, dq_from_rigid
 
@@ -111,3 +112,14 @@ def test_particles_interpolate_and_validate():
         Particles([0.0, 1.0], np.zeros((3, 2, 3)))
     idx = farthest_point_sampling(np.array([[0, 0, 0], [0.1, 0, 0], [5, 0, 0.0]]), 2, rng=0)
     assert set(idx.tolist()) in ({0, 2}, {1, 2})
+
+
+def test_trajectory_error_ignores_match_offset_and_sees_drift():
+    rig = _rigid()
+    u = _cloud(50)
+    truth = rigid_to_particles(rig, u)
+    shifted = Particles(TIMES, truth.points + 0.01)  # same motion, offset surface
+    assert trajectory_error(shifted, truth).max() < 1e-12
+    drift = truth.points + np.linspace(0, 0.1, len(TIMES))[:, None, None] * np.array([1, 0, 0])
+    err = trajectory_error(Particles(TIMES, drift), truth)
+    np.testing.assert_allclose(err[-1], 0.1, atol=1e-9)

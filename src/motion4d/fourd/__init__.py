@@ -19,6 +19,7 @@ except ImportError as err:  # pragma: no cover - exercised only without torch
 
 from motion4d.fourd.data import SceneData, load_scene, scale_camera
 from motion4d.fourd.densify import DensifyStrategy
+from motion4d.fourd.dynamic3d import DynamicGaussians
 from motion4d.fourd.fitting import (
     FitConfig,
     FitResult,
@@ -27,6 +28,7 @@ from motion4d.fourd.fitting import (
     run_fit,
     scene_extent,
 )
+from motion4d.fourd.gauss4d import Gauss4D, SpaceTimeDensify
 from motion4d.fourd.gaussians import PARAM_NAMES, Gaussians
 from motion4d.fourd.initialization import (
     INIT_METHODS,
@@ -58,15 +60,20 @@ __all__ = [
     "MODELS",
     "PARAM_NAMES",
     "DensifyStrategy",
+    "DynamicGaussians",
     "FitConfig",
     "FitResult",
+    "Gauss4D",
     "Gaussians",
     "InitPoints",
     "Model4D",
+    "MotionScaffold",
     "Projected",
     "RasterConfig",
     "RenderOutput",
+    "ScaffoldModel",
     "SceneData",
+    "SpaceTimeDensify",
     "StaticModel",
     "common_view_points",
     "composite",

@@ -49,6 +49,7 @@ from motion4d.fourd.gaussians import Gaussians
 from motion4d.fourd.initialization import initial_points
 from motion4d.fourd.model import MODELS, Model4D
 from motion4d.fourd.projection import quat_to_rotmat
+from motion4d.fourd.quaternion_ops import quat_conjugate, quat_multiply, quat_nlerp, quat_unit
 from motion4d.fourd.raster import RenderOutput
 from motion4d.fourd.static import static_fit_config
 from motion4d.types import Camera
@@ -56,30 +57,8 @@ from motion4d.types import Camera
 __all__ = ["DynamicGaussians", "neighbour_graph", "rigidity_losses"]
 
 
-def _qmul(a: Tensor, b: Tensor) -> Tensor:
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        dim=-1,
-    )
-
-
-def _unit(q: Tensor) -> Tensor:
-    return q / torch.linalg.vector_norm(q, dim=-1, keepdim=True).clamp_min(1e-12)
-
-
-def _conj(q: Tensor) -> Tensor:
-    return q * torch.tensor([1.0, -1.0, -1.0, -1.0], dtype=q.dtype)
-
-
 def neighbour_graph(means: np.ndarray, k: int = 20) -> tuple[Tensor, Tensor]:
-    """k nearest neighbours of each centre and weights ``exp(-d^2 / (2 h^2))`` ([1]_).
+    """K nearest neighbours of each centre and weights ``exp(-d^2 / (2 h^2))`` ([1]_).
 
     Parameters
     ----------
@@ -134,15 +113,15 @@ def rigidity_losses(
         Weighted means over the pairs; the two distance terms in the units of the means.
     """
     wsum = weights.sum()
-    q = _unit(quats)
-    qp = _unit(prev_quats)
+    q = quat_unit(quats)
+    qp = quat_unit(prev_quats)
     rel_cur = means[neighbours] - means[:, None]
     rel_prev = prev_means[neighbours] - prev_means[:, None]
     # R_i,t-1 R_i,t^-1 maps this time's offsets back to the previous frame of i
     rot = quat_to_rotmat(qp) @ quat_to_rotmat(q).transpose(-1, -2)
     back = torch.einsum("nij,nkj->nki", rot, rel_cur)
     rigid = (weights * torch.linalg.vector_norm(rel_prev - back, dim=-1)).sum() / wsum
-    qrel = _qmul(q, _conj(qp))
+    qrel = quat_multiply(q, quat_conjugate(qp))
     rotation = (
         weights * torch.linalg.vector_norm(qrel[neighbours] - qrel[:, None], dim=-1)
     ).sum() / wsum
@@ -213,10 +192,8 @@ class DynamicGaussians(Model4D):
             return self.track_means[-1], self.track_quats[-1]
         j = int(np.searchsorted(times, t, side="right"))
         a = float((t - times[j - 1]) / (times[j] - times[j - 1]))
-        q0, q1 = _unit(self.track_quats[j - 1]), _unit(self.track_quats[j])
-        q1 = torch.where((q0 * q1).sum(-1, keepdim=True) < 0, -q1, q1)
         means = (1 - a) * self.track_means[j - 1] + a * self.track_means[j]
-        return means, _unit((1 - a) * q0 + a * q1)
+        return means, quat_nlerp(self.track_quats[j - 1], self.track_quats[j], a)
 
     def gaussians_at(self, t: float) -> Gaussians:
         """The Gaussians at time `t`: centres linear, rotations nlerp between training times."""
@@ -272,7 +249,7 @@ class DynamicGaussians(Model4D):
         rigidity_weight: float = 0.02,
         rotation_weight: float = 0.5,
         isometry_weight: float = 0.01,
-        lr_means: float = 1e-3,
+        lr_means: float = 5e-3,
         lr_quats: float = 2e-3,
         max_gaussians: int = 200_000,
     ) -> DynamicGaussians:
@@ -295,7 +272,7 @@ class DynamicGaussians(Model4D):
             k of the neighbour graph ([1]_ uses 20).
         rigidity_weight, rotation_weight, isometry_weight : float
             Prior weights, distances per pixel (see the module docstring).
-        lr_means, lr_quats : float, default 1e-3, 2e-3
+        lr_means, lr_quats : float, default 5e-3, 2e-3
             Adam rates of the later times (centres: times the scene extent, decayed 100x
             over each time's steps). Higher than [1]_'s because consecutive training
             times here are far apart (a few frames, not 30 fps video).
@@ -317,7 +294,7 @@ class DynamicGaussians(Model4D):
         res = fit_static(first.images, first.cameras, base, config=cfg0, callback=callback)
         base = res.gaussians
         m0 = base.params["means"].detach()
-        q0 = _unit(base.params["quats"].detach())
+        q0 = quat_unit(base.params["quats"].detach())
         nb, w = neighbour_graph(m0.numpy(), neighbours)
         rho = _pixel_size(m0.numpy().astype(np.float64), scene.cameras)
         extent = scene_extent(scene.cameras)
@@ -331,7 +308,11 @@ class DynamicGaussians(Model4D):
                 m_init, q_init = m0.clone(), q0.clone()
             else:
                 m_init = 2 * means_t[-1] - means_t[-2]
-                q_init = _unit(_qmul(_qmul(quats_t[-1], _conj(quats_t[-2])), quats_t[-1]))
+                q_init = quat_unit(
+                    quat_multiply(
+                        quat_multiply(quats_t[-1], quat_conjugate(quats_t[-2])), quats_t[-1]
+                    )
+                )
             view = scene.at_time(times[k])
             targets = torch.from_numpy(view.images)
             params = {
@@ -356,7 +337,9 @@ class DynamicGaussians(Model4D):
                     params["means"], params["quats"], prev_m, prev_q, m0, nb, w
                 )
                 return (
-                    rigidity_weight * rig / rho + rotation_weight * rot + isometry_weight * iso / rho
+                    rigidity_weight * rig / rho
+                    + rotation_weight * rot
+                    + isometry_weight * iso / rho
                 )
 
             cfg = FitConfig(
@@ -388,7 +371,7 @@ class DynamicGaussians(Model4D):
             )
             offset += per_time
             means_t.append(params["means"].detach())
-            quats_t.append(_unit(params["quats"].detach()))
+            quats_t.append(quat_unit(params["quats"].detach()))
         meta: dict[str, Any] = {
             "background": list(scene.background),
             "width": scene.width,

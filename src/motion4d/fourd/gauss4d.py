@@ -24,7 +24,6 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import torch
@@ -294,7 +293,9 @@ class Gauss4D(Model4D):
         missing = [k for k in PARAMS_4D if k not in arrays]
         if missing:
             raise ValueError(f"gauss4d model is missing {', '.join(missing)}")
-        return cls({k: torch.tensor(np.asarray(arrays[k]), dtype=torch.float32) for k in PARAMS_4D}, meta)
+        return cls(
+            {k: torch.tensor(np.asarray(arrays[k]), dtype=torch.float32) for k in PARAMS_4D}, meta
+        )
 
     @classmethod
     def fit(
@@ -311,6 +312,8 @@ class Gauss4D(Model4D):
         neighbours: int = 8,
         max_gaussians: int = 200_000,
         lr_time: float = 1e-3,
+        lr_rotation: float = 5e-3,
+        time_scale: float = 1.0,
     ) -> Gauss4D:
         """Fit to a `motion4d.fourd.data.SceneData` (one or more views per time).
 
@@ -335,6 +338,12 @@ class Gauss4D(Model4D):
         max_gaussians : int, default 200000
         lr_time : float, default 1e-3
             Adam rate of the temporal means.
+        lr_rotation : float, default 5e-3
+            Adam rate of the two quaternions (five times the 3D rate of [1]_: with a
+            few hundred steps, not 30000, the space-time tilt that carries the motion
+            must be reachable).
+        time_scale : float, default 1.0
+            Initial temporal standard deviation in units of the smallest time step.
         """
         times = scene.unique_times
         if len(times) < 2:
@@ -349,7 +358,10 @@ class Gauss4D(Model4D):
             ts.append(np.full(len(got.points), t))
             sources.add(got.source)
         model = cls.from_points(
-            np.concatenate(pts), np.concatenate(ts), np.concatenate(cols), time_scale=step_t
+            np.concatenate(pts),
+            np.concatenate(ts),
+            np.concatenate(cols),
+            time_scale=time_scale * step_t,
         )
         p = model.params
         for k in p:
@@ -365,8 +377,8 @@ class Gauss4D(Model4D):
         groups = [
             {"params": [p["means"]], "lr": cfg.lr_means * extent, "name": "means"},
             {"params": [p["scales"]], "lr": cfg.lr_scales, "name": "scales"},
-            {"params": [p["quats_left"]], "lr": cfg.lr_quats, "name": "quats_left"},
-            {"params": [p["quats_right"]], "lr": cfg.lr_quats, "name": "quats_right"},
+            {"params": [p["quats_left"]], "lr": lr_rotation, "name": "quats_left"},
+            {"params": [p["quats_right"]], "lr": lr_rotation, "name": "quats_right"},
             {"params": [p["opacities"]], "lr": cfg.lr_opacities, "name": "opacities"},
             {"params": [p["sh0"]], "lr": cfg.lr_sh0, "name": "sh0"},
             {"params": [p["shN"]], "lr": cfg.lr_sh0 / 20, "name": "shN"},
@@ -387,7 +399,7 @@ class Gauss4D(Model4D):
         def regularise(step: int):
             n = p["means"].shape[0]
             if knn["n"] != n:
-                knn["index"] = _space_time_neighbours(means.detach(), extent, neighbours)
+                knn["index"] = _space_time_neighbours(p["means"].detach(), extent, neighbours)
                 knn["n"] = n
             cov = covariance_4d(p["quats_left"], p["quats_right"], torch.exp(p["scales"]))
             vel = cov[:, :3, 3] / cov[:, 3, 3].clamp_min(1e-12)[:, None]
@@ -422,7 +434,7 @@ class Gauss4D(Model4D):
 
 
 def _space_time_neighbours(means: Tensor, extent: float, k: int) -> Tensor:
-    """k nearest neighbours in (x, y, z, extent * t) (time scaled to the scene size)."""
+    """K nearest neighbours in (x, y, z, extent * t) (time scaled to the scene size)."""
     from scipy.spatial import cKDTree
 
     pts = means.numpy().astype(np.float64).copy()

@@ -59,6 +59,7 @@ __all__ = [
     "particles_to_grid",
     "particles_to_rigid",
     "rigid_to_particles",
+    "trajectory_error",
 ]
 
 
@@ -505,3 +506,31 @@ def graph_to_particles(graph: GraphField, points: object, *, k: int = 4) -> Part
         dq_blend(graph.motions[:, idx], np.broadcast_to(w, (len(graph.times), *w.shape)))
     )
     return Particles(graph.times, np.einsum("tnij,nj->tni", r, p) + t)
+
+
+def trajectory_error(estimated: Particles, truth: Particles) -> np.ndarray:
+    """Displacement error of the estimated particles nearest to the true ones.
+
+    Each true particle is matched to the estimated particle nearest to it at the first
+    time; the error at time t is ``|(e_t - e_0) - (p_t - p_0)|``, so the constant offset
+    of the match (an estimated particle is not exactly on the surface) does not count.
+
+    Parameters
+    ----------
+    estimated : Particles
+        Finite, at the same times as `truth`.
+    truth : Particles
+
+    Returns
+    -------
+    ndarray of shape (T, P)
+    """
+    from scipy.spatial import cKDTree
+
+    if estimated.times.shape != truth.times.shape or not np.allclose(estimated.times, truth.times):
+        raise ValueError("estimated and truth must be sampled at the same times")
+    if not np.isfinite(estimated.points).all() or estimated.points.shape[1] == 0:
+        raise ValueError("estimated particles must be finite and not empty")
+    _, idx = cKDTree(estimated.points[0]).query(truth.points[0])
+    e = estimated.points[:, idx]
+    return np.linalg.norm((e - e[0]) - (truth.points - truth.points[0]), axis=-1)

@@ -1,0 +1,136 @@
+"""Dynamic 4D models beside the static 3DGS baseline on the synthetic dynamic scenes.
+
+For each scene of `motion4d.synth.dynamic_scene` (rigid, articulated, deforming, mixed)
+rendered with `--views` training cameras at `--frames` times, every model of `--models`
+is fitted in the same run (start points from the ground-truth depth, `--iters` steps)
+and measured on the held-out split: a held-out camera (at the training height, between
+two training cameras) at every training and mid-point time ("new view"), and the
+training cameras at the mid-point times ("new time"). Reported per model: PSNR / SSIM
+over the whole held-out split and per part, the median 3D trajectory error of the
+Gaussians nearest to the ground-truth surface points (`trajectory_error`: displacement
+error, so the match offset does not count) as a percentage of the scene extent (the
+diagonal of the bounding box of the moving points over all times), fit seconds, render
+frames per second at 128 px, and the load average. `--monocular` repeats the dynamic
+models on one orbiting camera (`views=1`).
+
+Usage::
+
+    python benchmarks/fourd_dynamic.py [--scenes rigid,mixed] [--iters 1000] [--size 96]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from motion4d.fourd.data import SceneData, scale_camera
+from motion4d.fourd.metrics import psnr, ssim_metric
+from motion4d.fourd.model import MODELS
+from motion4d.geometry.motion_fields import Particles, trajectory_error
+from motion4d.synth.dynamic_scene import make_dynamic_scene
+
+import torch  # isort: skip
+
+
+def _scene_data(sc) -> SceneData:
+    tr = sc.train
+    return SceneData(
+        np.stack([f.image for f in tr]),
+        tuple(f.camera for f in tr),
+        np.array([f.time for f in tr]),
+        views=np.array([f.view for f in tr]),
+        depths=np.stack([f.depth for f in tr]),
+        name=sc.name,
+    )
+
+
+def _evaluate(model, sc) -> dict:
+    parts: dict[str, list] = {"new view": [], "new time": []}
+    ss = []
+    with torch.no_grad():
+        for fr in sc.test:
+            img = model.render(fr.camera, fr.time).color.clamp(0, 1).numpy()
+            key = "new view" if "/hv" in fr.file_path else "new time"
+            parts[key].append(psnr(img, fr.image))
+            ss.append(ssim_metric(img, fr.image))
+        cam = scale_camera(sc.test[0].camera, 128, 128)
+        t0 = time.perf_counter()
+        for t in np.linspace(0, 1, 5):
+            model.render(cam, float(t))
+        fps = 5 / (time.perf_counter() - t0)
+    est, times = model.trajectories(sc.track_times)
+    err = trajectory_error(Particles(times, est), Particles(sc.track_times, sc.track_points))
+    pts = sc.track_points.reshape(-1, 3)
+    extent = float(np.linalg.norm(pts.max(0) - pts.min(0)))
+    allp = parts["new view"] + parts["new time"]
+    return {
+        "psnr": float(np.mean(allp)),
+        "ssim": float(np.mean(ss)),
+        "psnr_view": float(np.mean(parts["new view"])) if parts["new view"] else float("nan"),
+        "psnr_time": float(np.mean(parts["new time"])) if parts["new time"] else float("nan"),
+        "traj": float(np.median(err)),
+        "traj_pct": 100 * float(np.median(err)) / extent,
+        "fps": fps,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", default="rigid,articulated,deforming,mixed")
+    parser.add_argument("--models", default="static,dynamic3d,gauss4d")
+    parser.add_argument("--size", type=int, default=96)
+    parser.add_argument("--views", type=int, default=4)
+    parser.add_argument("--frames", type=int, default=5)
+    parser.add_argument("--iters", type=int, default=1000)
+    parser.add_argument("--num-init", type=int, default=6000)
+    parser.add_argument("--max-gaussians", type=int, default=30000)
+    parser.add_argument("--monocular", default="", help="scenes to repeat with one camera")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    print(
+        f"size {args.size} px, {args.frames} training times, iters {args.iters}, "
+        f"start points {args.num_init} (ground-truth depth), cpu count {os.cpu_count()}"
+    )
+    print(
+        "\n| scene | views | model | Gaussians | fit s | load | PSNR dB | new view dB "
+        "| new time dB | SSIM | traj. median | traj. % extent | fps 128 px |"
+    )
+    print("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    runs = [(s, args.views, m) for s in args.scenes.split(",") if s for m in args.models.split(",")]
+    runs += [(s, 1, m) for s in args.monocular.split(",") if s for m in args.models.split(",")]
+    cache: dict = {}
+    for name, views, model_name in runs:
+        if (name, views) not in cache:
+            sc = make_dynamic_scene(
+                name,
+                views=views,
+                frames=args.frames,
+                size=args.size,
+                test_views=1,
+                test_height=1.6,
+                rng=args.seed,
+            )
+            cache = {(name, views): (sc, _scene_data(sc))}
+        sc, data = cache[(name, views)]
+        cls = MODELS.get(model_name).function
+        opts = {"num_init": args.num_init, "max_gaussians": args.max_gaussians}
+        load0 = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        model = cls.fit(data, iters=args.iters, seed=args.seed, init="depth", **opts)
+        fit_s = time.perf_counter() - t0
+        load1 = os.getloadavg()[0]
+        r = _evaluate(model, sc)
+        n = len(model.means_at(0.0))
+        print(
+            f"| {name} | {views} | {model_name} | {n} | {fit_s:.0f} | {load0:.1f}-{load1:.1f} "
+            f"| {r['psnr']:.2f} | {r['psnr_view']:.2f} | {r['psnr_time']:.2f} | {r['ssim']:.3f} "
+            f"| {r['traj']:.4f} | {r['traj_pct']:.2f} | {r['fps']:.1f} |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,473 @@
+"""The ``scaffold`` model: 4D motion scaffolds (MoSca, Lei et al. [1]_).
+
+A scaffold is a graph of M nodes, each with an SE(3) trajectory (a rotation and a
+position per training time) and a radius. Nodes are lifted from 2D tracks
+(`motion4d.track.track_klt` on each camera's frames) with the scene's depth and thinned
+by farthest-point sampling; edges join each node to the k nodes of smallest *curve
+distance* ``max_t |p_t^m - p_t^n|`` ([1]_, section 3.1). A node's initial rotations
+are the local rigid fits (`motion4d.geometry.motion_fields.fit_rigid`) of its
+neighbours' trajectories.
+
+Gaussians live in the frame of a reference time (the time whose depth they were lifted
+from) and are carried to any time t by dual-quaternion blending ([2]_) of the motions
+``Q_t^m (Q_ref^m)^-1`` of their K nearest nodes at the reference time, with weights
+``exp(-d^2 / (2 r_m^2))`` ([1]_, eq. 3). Times between training times interpolate the
+node poses (positions linear, rotations nlerp).
+
+Fitting optimises Gaussians and node trajectories together with the photometric loss,
+a depth loss (rendered vs. the scene's depth, relative to the median depth) and a track
+loss (each node, projected into the camera that tracked it, stays on its 2D track, in
+pixels), plus the scaffold regularisers of [1]_ (section 3.3): as-rigid-as-possible
+over the edges between consecutive times (edge lengths and the neighbours' offsets in
+the node's frame), and velocity and acceleration of the node positions. Works from one
+camera (monocular video); needs depth maps (MoSca uses a monocular depth estimator;
+scenes without depth raise ValueError).
+
+References
+----------
+.. [1] J. Lei, Y. Weng, A. Harley, L. Guibas, K. Daniilidis, "MoSca: Dynamic Gaussian
+   Fusion from Casual Videos via 4D Motion Scaffolds", arXiv:2405.17421, 2024.
+.. [2] L. Kavan, S. Collins, J. Zara, C. O'Sullivan, "Geometric skinning with
+   approximate dual quaternion blending", ACM Transactions on Graphics 27(4), 2008.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from motion4d.fourd.densify import DensifyStrategy
+from motion4d.fourd.fitting import FitConfig, Progress, gaussian_param_groups, run_fit, scene_extent
+from motion4d.fourd.gaussians import PARAM_NAMES, Gaussians
+from motion4d.fourd.initialization import initial_points
+from motion4d.fourd.model import MODELS, Model4D
+from motion4d.fourd.projection import quat_to_rotmat
+from motion4d.fourd.quaternion_ops import (
+    dq_apply,
+    dq_blend,
+    dq_from_rt,
+    dq_multiply,
+    quat_conjugate,
+    quat_multiply,
+    quat_nlerp,
+    quat_unit,
+)
+from motion4d.fourd.raster import RenderOutput
+from motion4d.types import Camera
+
+__all__ = ["MotionScaffold", "ScaffoldModel", "curve_distance_edges", "lift_tracks"]
+
+
+def lift_tracks(scene, *, max_corners: int = 300) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """3D trajectories of KLT tracks of every camera, lifted with the scene's depth.
+
+    Parameters
+    ----------
+    scene : SceneData
+        With `depths` and camera indices (`views`); every camera must see every time
+        for its tracks to count (a camera seeing fewer than two times is skipped).
+    max_corners : int, default 300
+        Corners tracked per camera.
+
+    Returns
+    -------
+    points : ndarray of shape (T, P, 3)
+        World positions at the scene's unique times (tracks seen at every time).
+    pixels : ndarray of shape (T, P, 2)
+        The 2D track positions.
+    views : ndarray of shape (P,), int
+        Index of the image sequence (camera) that tracked each point.
+    """
+    from motion4d.geometry.camera import backproject
+    from motion4d.track import track_klt
+
+    if scene.depths is None:
+        raise ValueError("scaffold needs depth maps in the scene (none found)")
+    times = scene.unique_times
+    out_pts, out_px, out_v = [], [], []
+    views = scene.views if (scene.views >= 0).all() else np.zeros(len(scene.times), int)
+    for v in np.unique(views):
+        sel = np.nonzero(views == v)[0]
+        sel = sel[np.argsort(scene.times[sel])]
+        if len(sel) != len(times) or not np.allclose(scene.times[sel], times):
+            continue
+        tracks = track_klt(scene.images[sel], max_corners=max_corners)
+        # KLT positions are array indices; the camera model puts pixel centres at +0.5
+        px = tracks.points.astype(np.float64) + 0.5
+        ok = np.isfinite(px).all(axis=(0, 2))
+        px = px[:, ok]
+        if px.shape[1] == 0:
+            continue
+        h, w = scene.height, scene.width
+        pts = np.empty((len(sel), px.shape[1], 3))
+        good = np.ones(px.shape[1], bool)
+        for k, i in enumerate(sel):
+            col = np.clip(np.floor(px[k, :, 0]).astype(int), 0, w - 1)
+            row = np.clip(np.floor(px[k, :, 1]).astype(int), 0, h - 1)
+            z = scene.depths[i][row, col].astype(np.float64)
+            good &= np.isfinite(z) & (z > 0)
+            pts[k] = backproject(scene.cameras[i], px[k], np.where(z > 0, z, 1.0))
+        out_pts.append(pts[:, good])
+        out_px.append(px[:, good])
+        out_v.append(np.full(int(good.sum()), int(sel[0])))
+    if not out_pts or sum(p.shape[1] for p in out_pts) < 4:
+        raise ValueError("scaffold found fewer than 4 tracks seen at every time")
+    return np.concatenate(out_pts, 1), np.concatenate(out_px, 1), np.concatenate(out_v)
+
+
+def curve_distance_edges(trajectories: np.ndarray, k: int) -> np.ndarray:
+    """The k nearest nodes of each node by curve distance ``max_t |p_t^m - p_t^n|``.
+
+    Parameters
+    ----------
+    trajectories : ndarray of shape (T, M, 3)
+    k : int
+
+    Returns
+    -------
+    ndarray of shape (M, k), int64
+    """
+    p = np.asarray(trajectories, dtype=np.float64)
+    m = p.shape[1]
+    k = int(min(k, m - 1))
+    if k < 1:
+        raise ValueError(f"need at least 2 nodes; got {m}")
+    dist = np.zeros((m, m))
+    for t in range(len(p)):
+        dist = np.maximum(dist, np.linalg.norm(p[t][:, None] - p[t][None], axis=-1))
+    np.fill_diagonal(dist, np.inf)
+    return np.argsort(dist, axis=1)[:, :k].astype(np.int64)
+
+
+class MotionScaffold:
+    """Node trajectories: ``quats`` (T, M, 4), ``trans`` (T, M, 3), ``radius`` (M,)."""
+
+    def __init__(self, quats: Tensor, trans: Tensor, radius: Tensor, edges: Tensor) -> None:
+        t, m = trans.shape[:2]
+        if tuple(quats.shape) != (t, m, 4) or tuple(radius.shape) != (m,):
+            raise ValueError(f"scaffold shapes disagree: {quats.shape}, {trans.shape}")
+        self.quats, self.trans, self.radius, self.edges = quats, trans, radius, edges
+
+    def pose_at(self, times: np.ndarray, t: float) -> tuple[Tensor, Tensor]:
+        """Node rotations (M, 4) and positions (M, 3) at any time (interpolated)."""
+        if len(times) == 1 or t <= times[0]:
+            return self.quats[0], self.trans[0]
+        if t >= times[-1]:
+            return self.quats[-1], self.trans[-1]
+        j = int(np.searchsorted(times, t, side="right"))
+        a = float((t - times[j - 1]) / (times[j] - times[j - 1]))
+        trans = (1 - a) * self.trans[j - 1] + a * self.trans[j]
+        return quat_nlerp(self.quats[j - 1], self.quats[j], a), trans
+
+    def regularisers(self) -> tuple[Tensor, Tensor, Tensor]:
+        """ARAP over the edges between consecutive times, velocity, acceleration."""
+        p, q = self.trans, quat_unit(self.quats)
+        nb = self.edges
+        off = p[:, nb] - p[:, :, None]  # (T, M, k, 3)
+        length = torch.linalg.vector_norm(off, dim=-1)
+        rot = quat_to_rotmat(q)  # (T, M, 3, 3)
+        local = torch.einsum("tmji,tmkj->tmki", rot, off)  # R^T offsets: node frame
+        arap = (length[1:] - length[:-1]).abs().mean() + torch.linalg.vector_norm(
+            local[1:] - local[:-1], dim=-1
+        ).mean()
+        zero = p.sum() * 0
+        vel = torch.linalg.vector_norm(p[1:] - p[:-1], dim=-1).mean() if len(p) > 1 else zero
+        acc = (
+            torch.linalg.vector_norm(p[2:] - 2 * p[1:-1] + p[:-2], dim=-1).mean()
+            if len(p) > 2
+            else zero
+        )
+        return arap, vel, acc
+
+
+def _skinning(scaffold, ref_index, means, k):
+    """K nearest nodes of each Gaussian at its reference time (no gradient)."""
+    from scipy.spatial import cKDTree
+
+    n = means.shape[0]
+    kk = int(min(k, scaffold.trans.shape[1]))
+    idx = np.zeros((n, kk), dtype=np.int64)
+    pos = scaffold.trans.detach().numpy()
+    m = means.detach().numpy()
+    for r in np.unique(ref_index):
+        sel = ref_index == r
+        _, nn = cKDTree(pos[r]).query(m[sel], k=kk)
+        idx[sel] = nn.reshape(-1, kk)
+    return torch.from_numpy(idx)
+
+
+class ScaffoldModel(Model4D):
+    """Gaussians deformed by a motion scaffold ([1]_).
+
+    Parameters
+    ----------
+    gaussians : Gaussians
+        In their reference frames.
+    ref_index : ndarray of shape (N,), int
+        Training-time index of each Gaussian's reference frame.
+    scaffold : MotionScaffold
+    meta : dict, optional
+        See `Model4D.meta`; ``skin_k`` is the number of blended nodes.
+    """
+
+    model_type = "scaffold"
+
+    def __init__(self, gaussians, ref_index, scaffold, meta=None) -> None:
+        self.gaussians = gaussians
+        self.ref_index = np.asarray(ref_index, dtype=np.int64)
+        self.scaffold = scaffold
+        self.meta = dict(meta or {})
+        if self.ref_index.shape != (len(gaussians),):
+            raise ValueError("ref_index must have one entry per Gaussian")
+        self._skin = None
+
+    def _deform(self, params: dict[str, Tensor], ref_index: np.ndarray, t: float, skin):
+        times = self.times
+        sc = self.scaffold
+        q_t, p_t = sc.pose_at(times, t)
+        ref = torch.from_numpy(ref_index)
+        q_ref = sc.quats[ref[:, None], skin]  # (N, K, 4)
+        p_ref = sc.trans[ref[:, None], skin]
+        dq_t = dq_from_rt(q_t[skin], p_t[skin])
+        dq_ref = dq_from_rt(q_ref, p_ref)
+        # the inverse of a unit dual quaternion conjugates both parts
+        dq_ref_inv = torch.cat(
+            [quat_conjugate(dq_ref[..., :4]), quat_conjugate(dq_ref[..., 4:])], -1
+        )
+        rel = dq_multiply(dq_t, dq_ref_inv)
+        d2 = ((params["means"][:, None] - p_ref) ** 2).sum(-1)
+        r = sc.radius[skin]
+        w = torch.exp(-0.5 * d2 / (r * r)) + 1e-8
+        w = w / w.sum(dim=1, keepdim=True)
+        q, tr = dq_blend(rel, w)
+        means = dq_apply(q, tr, params["means"])
+        quats = quat_multiply(q, quat_unit(params["quats"]))
+        return Gaussians(
+            means, params["scales"], quats, params["opacities"], params["sh0"], params["shN"]
+        )
+
+    def gaussians_at(self, t: float) -> Gaussians:
+        """The Gaussians deformed to time `t`."""
+        t = self.check_time(t)
+        if self._skin is None:
+            k = int(self.meta.get("skin_k", 4))
+            self._skin = _skinning(self.scaffold, self.ref_index, self.gaussians.params["means"], k)
+        with torch.no_grad():
+            return self._deform(self.gaussians.params, self.ref_index, t, self._skin).detach()
+
+    def render(
+        self, camera: Camera, t: float = 0.0, *, background: Tensor | None = None
+    ) -> RenderOutput:
+        """Render `camera` at time `t` in [0, 1]."""
+        bg = self.background_tensor() if background is None else background
+        return self.gaussians_at(t).render(camera, background=bg)
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Gaussians (gsplat layout), ``ref_index`` and the scaffold's ``node_*`` arrays."""
+        out = self.gaussians.arrays()
+        sc = self.scaffold
+        out.update(
+            ref_index=self.ref_index,
+            node_quats=sc.quats.detach().numpy().astype(np.float32),
+            node_trans=sc.trans.detach().numpy().astype(np.float32),
+            node_radius=sc.radius.detach().numpy().astype(np.float32),
+            node_edges=sc.edges.numpy(),
+        )
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray], meta: dict) -> ScaffoldModel:
+        """Rebuild from `to_arrays` (ValueError when parts are missing or inconsistent)."""
+        names = ("ref_index", "node_quats", "node_trans", "node_radius", "node_edges")
+        missing = [k for k in names if k not in arrays]
+        if missing:
+            raise ValueError(f"scaffold model is missing {', '.join(missing)}")
+        f = lambda a: torch.tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+        sc = MotionScaffold(
+            f(arrays["node_quats"]),
+            f(arrays["node_trans"]),
+            f(arrays["node_radius"]),
+            torch.tensor(np.asarray(arrays["node_edges"]), dtype=torch.long),
+        )
+        ref = np.asarray(arrays["ref_index"])
+        if ref.size and (ref.min() < 0 or ref.max() >= sc.trans.shape[0]):
+            raise ValueError("scaffold model ref_index is out of range")
+        return cls(Gaussians.from_arrays(arrays), ref, sc, meta)
+
+    @classmethod
+    def fit(
+        cls,
+        scene,
+        *,
+        iters: int = 2000,
+        seed: int = 0,
+        callback: Progress | None = None,
+        init: str = "auto",
+        num_init: int = 20000,
+        num_nodes: int = 150,
+        edges: int = 8,
+        skin_k: int = 4,
+        depth_weight: float = 0.1,
+        track_weight: float = 0.01,
+        arap_weight: float = 1.0,
+        velocity_weight: float = 0.01,
+        acceleration_weight: float = 0.1,
+        lr_nodes: float = 1e-3,
+        max_gaussians: int = 200_000,
+    ) -> ScaffoldModel:
+        """Fit to a `motion4d.fourd.data.SceneData` with depth maps and >= 2 times.
+
+        Parameters
+        ----------
+        scene : SceneData
+        iters, seed, callback, init, num_init, max_gaussians
+            As for the other models (start points per training time, as `gauss4d`).
+        num_nodes : int, default 150
+            Scaffold nodes (farthest-point sampled from the lifted tracks).
+        edges : int, default 8
+            Curve-distance neighbours per node (ARAP).
+        skin_k : int, default 4
+            Nodes blended per Gaussian.
+        depth_weight, track_weight : float, default 0.1, 0.01
+            Depth loss (relative to the median depth) and track loss (pixels).
+        arap_weight, velocity_weight, acceleration_weight : float
+            Scaffold regularisers (scene units).
+        lr_nodes : float, default 1e-3
+            Adam rate of node positions (times the scene extent) and rotations.
+        """
+        from motion4d.geometry.motion_fields import farthest_point_sampling, fit_rigid
+        from motion4d.geometry.rotations import matrix_to_quat
+
+        times = scene.unique_times
+        if len(times) < 2:
+            raise ValueError(f"scaffold needs a scene with >= 2 times; got {len(times)}")
+        traj, pixels, track_views = lift_tracks(scene)
+        sel = farthest_point_sampling(traj[0], min(num_nodes, traj.shape[1]), rng=seed)
+        traj, pixels, track_views = traj[:, sel], pixels[:, sel], track_views[sel]
+        nb = curve_distance_edges(traj, edges)
+        group = np.concatenate([np.arange(len(sel))[:, None], nb], axis=1)
+        src = np.broadcast_to(traj[0][group], (len(times), *group.shape, 3))
+        rot, _ = fit_rigid(src, traj[:, group])
+        d_nn = np.linalg.norm(traj[0][nb[:, 0]] - traj[0], axis=1)
+        radius = np.full(len(sel), 2.0 * max(float(np.median(d_nn)), 1e-6))
+        f = lambda a: torch.tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+        scaffold = MotionScaffold(
+            f(matrix_to_quat(rot)).requires_grad_(True),
+            f(traj).requires_grad_(True),
+            f(radius),
+            torch.from_numpy(nb),
+        )
+        pts, cols, refs = [], [], []
+        for k, t in enumerate(times):
+            got = initial_points(
+                scene.at_time(t), method=init, num=max(num_init // len(times), 2), rng=seed + k
+            )
+            pts.append(got.points)
+            cols.append(got.colors)
+            refs.append(np.full(len(got.points), k, dtype=np.float32))
+        g = Gaussians.from_points(np.concatenate(pts), np.concatenate(cols), rng=seed)
+        params = dict(g.params)
+        for k in PARAM_NAMES:
+            params[k] = params[k].detach().clone().requires_grad_(True)
+        params["ref_time"] = torch.from_numpy(np.concatenate(refs))
+        extent = scene_extent(scene.cameras)
+        stop = int(0.6 * iters)
+        cfg = FitConfig(
+            iters=iters,
+            seed=seed,
+            background=scene.background,
+            densify=DensifyStrategy(
+                start=min(100, stop), stop=stop, every=100, max_gaussians=max_gaussians
+            ),
+        )
+        groups = [
+            *gaussian_param_groups(params, cfg, extent),
+            {"params": [scaffold.trans], "lr": lr_nodes * extent, "name": "node_trans"},
+            {"params": [scaffold.quats], "lr": lr_nodes, "name": "node_quats"},
+        ]
+        model = cls(
+            g, np.zeros(len(g), dtype=np.int64), scaffold, {"times": list(map(float, times))}
+        )
+        bg = torch.tensor(scene.background, dtype=torch.float32)
+        targets = torch.from_numpy(scene.images)
+        depths = torch.from_numpy(scene.depths)
+        median_depth = float(np.median(scene.depths[np.isfinite(scene.depths)]))
+        tindex = {float(t): k for k, t in enumerate(times)}
+        cache = {"n": -1, "skin": None, "ref": None}
+        px_t = torch.from_numpy(pixels).float()
+
+        def render_view(i: int):
+            n = params["means"].shape[0]
+            if cache["n"] != n:
+                cache["ref"] = params["ref_time"].numpy().astype(np.int64)
+                cache["skin"] = _skinning(scaffold, cache["ref"], params["means"], skin_k)
+                cache["n"] = n
+            ti = float(scene.times[i])
+            gs = model._deform(params, cache["ref"], ti, cache["skin"])
+            out = gs.render(scene.cameras[i], background=bg)
+            cache["out"], cache["i"] = out, i
+            return out, targets[i]
+
+        def extra(step: int):
+            out, i = cache["out"], cache["i"]
+            d = depths[i]
+            ok = torch.isfinite(d) & (out.alpha.detach() > 0.5)
+            loss = depth_weight * (out.depth - torch.nan_to_num(d))[ok].abs().mean() / median_depth
+            arap, vel, acc = scaffold.regularisers()
+            loss = loss + arap_weight * arap + velocity_weight * vel + acceleration_weight * acc
+            # track loss: nodes tracked by this image's camera stay on their 2D tracks
+            k = tindex[float(scene.times[i])]
+            mine = torch.from_numpy(track_views == _sequence_id(scene, i))
+            if bool(mine.any()):
+                cam = scene.cameras[i]
+                x = scaffold.trans[k][mine] @ f(cam.R).T + f(cam.t)
+                uv = (x[:, :2] / x[:, 2:].clamp_min(1e-6)) @ f(cam.K[:2, :2]).T + f(cam.K[:2, 2])
+                loss = (
+                    loss
+                    + track_weight * torch.linalg.vector_norm(uv - px_t[k][mine], dim=-1).mean()
+                )
+            return loss
+
+        losses = run_fit(
+            params,
+            groups,
+            len(scene.images),
+            render_view,
+            cfg,
+            extent=extent,
+            extra_loss=extra,
+            callback=callback,
+        )
+        g = Gaussians(*(params[k].detach() for k in PARAM_NAMES))
+        scaffold = MotionScaffold(
+            scaffold.quats.detach(), scaffold.trans.detach(), scaffold.radius, scaffold.edges
+        )
+        meta: dict[str, Any] = {
+            "background": list(scene.background),
+            "width": scene.width,
+            "height": scene.height,
+            "times": [float(t) for t in times],
+            "scene": scene.name,
+            "iters": int(iters),
+            "num_nodes": len(sel),
+            "skin_k": int(skin_k),
+            "final_loss": losses[-1],
+        }
+        return cls(g, params["ref_time"].numpy().astype(np.int64), scaffold, meta)
+
+
+def _sequence_id(scene, i: int) -> int:
+    """The id `lift_tracks` gives the camera of image i: its first image's index."""
+    views = scene.views if (scene.views >= 0).all() else np.zeros(len(scene.times), int)
+    sel = np.nonzero(views == views[i])[0]
+    return int(sel[np.argsort(scene.times[sel])][0])
+
+
+MODELS.register(
+    "scaffold",
+    ScaffoldModel,
+    summary="motion scaffold (MoSca, Lei et al. 2024): DQB of SE(3) node trajectories",
+)

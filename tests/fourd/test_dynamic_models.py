@@ -1,0 +1,140 @@
+"""The dynamic 4D models on a tiny scene: a cluster of Gaussians translating in x."""
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from motion4d.fourd.data import SceneData  # noqa: E402
+from motion4d.fourd.gaussians import Gaussians  # noqa: E402
+from motion4d.fourd.model import MODELS, load_model  # noqa: E402
+from motion4d.geometry.camera import intrinsics_from_fov, look_at  # noqa: E402
+from motion4d.types import Camera  # noqa: E402
+
+SHIFT = np.array([0.3, 0.0, 0.0])
+TIMES = (0.0, 0.5, 1.0)
+
+
+def _cluster():
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-0.25, 0.25, (60, 3))
+    g = Gaussians.from_points(pts, rng.uniform(0.2, 1.0, (60, 3)), opacity=0.9, rng=0)
+    return g, pts
+
+
+def _cameras(n, size=32):
+    k = intrinsics_from_fov(np.radians(40.0), size, size)
+    cams = []
+    for v in range(n):
+        az = 2 * np.pi * v / n + 0.3
+        pose = look_at(np.array([3.0 * np.cos(az), 3.0 * np.sin(az), 1.0]), np.zeros(3))
+        cams.append(Camera(k, pose.R, pose.t, size, size))
+    return cams
+
+
+@pytest.fixture(scope="module")
+def blob_scene():
+    g, pts = _cluster()
+    cams = _cameras(4)
+    images, cameras, times, depths, views = [], [], [], [], []
+    with torch.no_grad():
+        for t in TIMES:
+            moved = Gaussians(
+                g.params["means"] + torch.tensor(t * SHIFT, dtype=torch.float32),
+                *(g.params[k] for k in ("scales", "quats", "opacities", "sh0", "shN")),
+            )
+            for v, c in enumerate(cams):
+                out = moved.render(c)
+                images.append(out.color.clamp(0, 1).numpy())
+                depths.append(np.where(out.alpha.numpy() > 0.5, out.depth.numpy(), np.inf))
+                cameras.append(c)
+                times.append(t)
+                views.append(v)
+    scene = SceneData(
+        np.stack(images),
+        tuple(cameras),
+        np.array(times),
+        points=pts,
+        colors=np.full(pts.shape, 0.5),
+        name="blob",
+    )
+    return scene, pts
+
+
+def _displacement(model, t):
+    return (model.means_at(t) - model.means_at(0.0)).mean(axis=0)
+
+
+def test_dynamic3d_follows_translation(blob_scene, tmp_path):
+    scene, pts = blob_scene
+    model = MODELS.get("dynamic3d").function.fit(scene, iters=200, init="points", seed=0)
+    # the fitted centres move with the ground truth at the training times and between them
+    np.testing.assert_allclose(_displacement(model, 1.0), SHIFT, atol=0.06)
+    np.testing.assert_allclose(_displacement(model, 0.25), 0.25 * SHIFT, atol=0.05)
+    means, times = model.trajectories()
+    assert means.shape == (3, len(model.means_at(0.0)), 3)
+    np.testing.assert_allclose(times, TIMES)
+    model.save(tmp_path / "model.npz")
+    back = load_model(tmp_path / "model.npz")
+    assert type(back) is type(model)
+    np.testing.assert_allclose(back.means_at(0.7), model.means_at(0.7), atol=1e-6)
+    with pytest.raises(ValueError, match="time"):
+        model.render(scene.cameras[0], 1.5)
+
+
+def test_gauss4d_follows_translation(blob_scene, tmp_path):
+    scene, pts = blob_scene
+    model = MODELS.get("gauss4d").function.fit(scene, iters=300, init="points", seed=0)
+    # a rendered held-out time is close to the ground truth (the cluster between frames)
+    g, _ = _cluster()
+    cam = _cameras(4)[1]
+    with torch.no_grad():
+        moved = Gaussians(
+            g.params["means"] + torch.tensor(0.25 * SHIFT, dtype=torch.float32),
+            *(g.params[k] for k in ("scales", "quats", "opacities", "sh0", "shN")),
+        )
+        want = moved.render(cam).color.clamp(0, 1).numpy()
+        got = model.render(cam, 0.25).color.clamp(0, 1).numpy()
+        still = model.render(cam, 0.0).color.clamp(0, 1).numpy()
+    assert np.abs(got - want).mean() < 0.5 * np.abs(still - want).mean()
+    # the alive Gaussians' sliced means move with the cluster
+    sl = model.slice_at(0.75)
+    alive = (sl.weights * torch.sigmoid(model.params["opacities"])).numpy() > 0.3
+    centre = model.means_at(0.75)[alive].mean(0)
+    np.testing.assert_allclose(centre, pts.mean(0) + 0.75 * SHIFT, atol=0.08)
+    model.save(tmp_path / "g4.npz")
+    back = load_model(tmp_path / "g4.npz")
+    np.testing.assert_allclose(back.means_at(0.3), model.means_at(0.3), atol=1e-6)
+    with pytest.raises(ValueError, match="gauss4d"):
+        MODELS.get("dynamic3d").function.load(tmp_path / "g4.npz")
+
+
+def test_scaffold_follows_translation(blob_scene, tmp_path):
+    scene, _ = blob_scene
+    model = MODELS.get("scaffold").function.fit(
+        scene, iters=150, init="depth", seed=0, num_init=400
+    )
+    np.testing.assert_allclose(_displacement(model, 1.0), SHIFT, atol=0.06)
+    np.testing.assert_allclose(_displacement(model, 0.25), 0.25 * SHIFT, atol=0.05)
+    # the scaffold nodes (lifted from KLT tracks with depth) move with the cluster
+    nodes = model.scaffold.trans.numpy()
+    np.testing.assert_allclose((nodes[-1] - nodes[0]).mean(0), SHIFT, atol=0.05)
+    model.save(tmp_path / "sc.npz")
+    back = load_model(tmp_path / "sc.npz")
+    np.testing.assert_allclose(back.means_at(0.6), model.means_at(0.6), atol=1e-5)
+
+
+def test_scaffold_needs_depth(blob_scene):
+    from dataclasses import replace
+
+    scene, _ = blob_scene
+    with pytest.raises(ValueError, match="depth"):
+        MODELS.get("scaffold").function.fit(replace(scene, depths=None), iters=2)
+
+
+def test_models_need_two_times(blob_scene):
+    scene, _ = blob_scene
+    one = scene.at_time(0.0)
+    for name in ("dynamic3d", "gauss4d", "scaffold"):
+        with pytest.raises(ValueError, match="2 times"):
+            MODELS.get(name).function.fit(one, iters=2)
