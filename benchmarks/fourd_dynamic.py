@@ -119,7 +119,11 @@ def main() -> None:
         opts = {"num_init": args.num_init, "max_gaussians": args.max_gaussians}
         load0 = os.getloadavg()[0]
         t0 = time.perf_counter()
-        model = cls.fit(data, iters=args.iters, seed=args.seed, init="depth", **opts)
+        try:
+            model = cls.fit(data, iters=args.iters, seed=args.seed, init="depth", **opts)
+        except Exception as err:  # report the failure, keep measuring the others
+            print(f"| {name} | {views} | {model_name} | failed: {err} |", flush=True)
+            continue
         fit_s = time.perf_counter() - t0
         load1 = os.getloadavg()[0]
         r = _evaluate(model, sc)

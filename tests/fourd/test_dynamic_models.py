@@ -56,6 +56,8 @@ def blob_scene():
         np.array(times),
         points=pts,
         colors=np.full(pts.shape, 0.5),
+        depths=np.stack(depths),
+        views=np.array(views),
         name="blob",
     )
     return scene, pts
@@ -85,18 +87,21 @@ def test_dynamic3d_follows_translation(blob_scene, tmp_path):
 def test_gauss4d_follows_translation(blob_scene, tmp_path):
     scene, pts = blob_scene
     model = MODELS.get("gauss4d").function.fit(scene, iters=300, init="points", seed=0)
-    # a rendered held-out time is close to the ground truth (the cluster between frames)
+    # held-out times (between the training times 0, 0.5, 1) render close to the truth:
+    # less than half the error of the model frozen at time 0
     g, _ = _cluster()
     cam = _cameras(4)[1]
+    errs, frozen = [], []
     with torch.no_grad():
-        moved = Gaussians(
-            g.params["means"] + torch.tensor(0.25 * SHIFT, dtype=torch.float32),
-            *(g.params[k] for k in ("scales", "quats", "opacities", "sh0", "shN")),
-        )
-        want = moved.render(cam).color.clamp(0, 1).numpy()
-        got = model.render(cam, 0.25).color.clamp(0, 1).numpy()
         still = model.render(cam, 0.0).color.clamp(0, 1).numpy()
-    assert np.abs(got - want).mean() < 0.5 * np.abs(still - want).mean()
+        for t in (0.25, 0.75):
+            shift = torch.tensor(t * SHIFT, dtype=torch.float32)
+            rest = (g.params[k] for k in ("scales", "quats", "opacities", "sh0", "shN"))
+            want = Gaussians(g.params["means"] + shift, *rest).render(cam).color.numpy()
+            got = model.render(cam, t).color.clamp(0, 1).numpy()
+            errs.append(np.abs(got - want.clip(0, 1)).mean())
+            frozen.append(np.abs(still - want.clip(0, 1)).mean())
+    assert np.mean(errs) < 0.5 * np.mean(frozen)
     # the alive Gaussians' sliced means move with the cluster
     sl = model.slice_at(0.75)
     alive = (sl.weights * torch.sigmoid(model.params["opacities"])).numpy() > 0.3

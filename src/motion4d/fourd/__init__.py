@@ -52,6 +52,7 @@ from motion4d.fourd.projection import (
     quat_to_rotmat,
 )
 from motion4d.fourd.raster import BACKENDS, RenderOutput, composite, rasterize
+from motion4d.fourd.scaffold import MotionScaffold, ScaffoldModel
 from motion4d.fourd.static import StaticModel, static_fit_config
 
 __all__ = [

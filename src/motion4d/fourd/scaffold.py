@@ -94,7 +94,7 @@ def lift_tracks(scene, *, max_corners: int = 300) -> tuple[np.ndarray, np.ndarra
         sel = sel[np.argsort(scene.times[sel])]
         if len(sel) != len(times) or not np.allclose(scene.times[sel], times):
             continue
-        tracks = track_klt(scene.images[sel], max_corners=max_corners)
+        tracks = track_klt(scene.images[sel], max_features=max_corners)
         # KLT positions are array indices; the camera model puts pixel centres at +0.5
         px = tracks.points.astype(np.float64) + 0.5
         ok = np.isfinite(px).all(axis=(0, 2))
@@ -108,8 +108,9 @@ def lift_tracks(scene, *, max_corners: int = 300) -> tuple[np.ndarray, np.ndarra
             col = np.clip(np.floor(px[k, :, 0]).astype(int), 0, w - 1)
             row = np.clip(np.floor(px[k, :, 1]).astype(int), 0, h - 1)
             z = scene.depths[i][row, col].astype(np.float64)
-            good &= np.isfinite(z) & (z > 0)
-            pts[k] = backproject(scene.cameras[i], px[k], np.where(z > 0, z, 1.0))
+            seen = np.isfinite(z) & (z > 0)
+            good &= seen
+            pts[k] = backproject(scene.cameras[i], px[k], np.where(seen, z, 1.0))
         out_pts.append(pts[:, good])
         out_px.append(px[:, good])
         out_v.append(np.full(int(good.sum()), int(sel[0])))
