@@ -37,6 +37,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/segmentation.py --data $(DATA) | tee bench_out/segmentation.md
 	$(BIN)/python benchmarks/raster.py | tee bench_out/raster.md
 	$(BIN)/python benchmarks/fourd.py | tee bench_out/fourd.md
+	$(BIN)/python benchmarks/fourd_dynamic.py --views 8 --iters 500 --num-init 4000 --max-gaussians 15000 --models static,dynamic3d,gauss4d,scaffold --monocular rigid | tee bench_out/fourd_dynamic.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -26,9 +26,10 @@ every resolution and scene scale. Priors and photometric loss are both means (ov
 ``N k`` pairs, over the pixels), so their balance does not change with the Gaussian
 count. ``lambda_w`` is expressed relative to the neighbour spacing, ``lambda_w =
 1 / (2 h^2)`` with h the median distance to the k-th neighbour. The default weights
-(`rigidity_weight` 0.02, `isometry_weight` 0.01 per pixel, `rotation_weight` 0.5) are the
-paper's 4 : 2 ratio at the pixel size of its setting (about 1/200 m at 3 m); they were
-chosen on the synthetic rigid scene and kept for the others.
+`rigidity_weight` 0.02 and `isometry_weight` 0.01 per pixel are the paper's 4 and 2 per
+metre at the pixel size of its setting (about 1/200 m at 3 m); `rotation_weight` 0.5 is
+an eighth of its 4 (rotation residuals are unitless, so pixel scaling does not apply).
+None of them was tuned on the benchmark.
 
 References
 ----------
