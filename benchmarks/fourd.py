@@ -1,128 +1,213 @@
-"""Static 3DGS on the static synthetic scene: held-out PSNR / SSIM, fitting time, peak memory.
+"""Static 3DGS that generalises: held-out PSNR of each change of the recipe, and MuJoCo.
 
-Renders ``static`` with `--views` training cameras and 4 held-out cameras at
-`--size` px, initialises Gaussians from back-projected ground-truth depth (the
-stand-in for SfM points), fits for `--iters` steps (or until `--budget` seconds)
-and reports the held-out metrics twice: over the whole frame, and over the
-pixels some training camera sees (co-visibility masked mPSNR / mSSIM of Gao et
-al., NeurIPS 2022; the held-out cameras sit lower than the training ring, so
-the top rows of their frames show sky that no training view contains). The
-peak resident memory of the process (``ru_maxrss``) and the load average are
-reported too; run with ``--size 256 --num-init 50000 --max-gaussians 50000
---iters 100`` for the memory target.
+Two suites, every number with its resolution:
+
+``--suite spheres`` (default): the held-out-style static scene of issue 12, rendered
+by `motion4d.synth` (``spheres``: three textured spheres before a distant textured
+sky, 12 training views 30 degrees apart on a ring, 12 test views halfway between, at
+`--size` px), written to disk in the D-NeRF layout and read back with
+`motion4d.fourd.load_scene` like ``fit4d`` does. Variants (``--variants``), each a
+change on top of the previous unless marked:
+
+* ``before``: what ``fit4d`` did before: 20000 points uniform in the cameras' box, black
+  background, no opacity reset (it never fired), no pruning of large Gaussians;
+* ``frustum`` / ``triangulate`` / ``stereo`` / ``auto`` / ``depth``: ``before`` with
+  that start (`motion4d.fourd.initial_points`; ``auto`` is what ``fit4d`` does on a
+  scene without points or depth: triangulated + stereo points topped up with
+  common-view points; ``depth`` uses the ground-truth depth maps, a reference real
+  data lacks);
+* ``+reset``: ``auto`` + the opacity reset;
+* ``+prune``: ``+reset`` + pruning of large / screen-filling Gaussians (the default).
+
+``--suite mujoco``: the two MuJoCo scenes of ``--data`` (D-NeRF layout, 12 fixed
+cameras, one per time) at ``--max-size`` px, static baseline (``fit4d`` defaults)
+on the dataset's white background against black, scored on ``transforms_test.json``.
 
 Usage::
 
-    python benchmarks/fourd.py [--size 128] [--iters 1500] [--budget 300]
+    python benchmarks/fourd.py --suite spheres --size 128 --iters 2000 --budget 300
+    python benchmarks/fourd.py --suite mujoco --data ../shared/data/fourd --max-size 200
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import resource
+import tempfile
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
-from motion4d.fourd import (
-    DensifyStrategy,
-    FitConfig,
+from motion4d.fourd import (  # before torch: sets OMP_WAIT_POLICY
     Gaussians,
+    StaticModel,
     fit_static,
-    points_from_depth,
+    initial_points,
+    load_scene,
+    psnr,
+    ssim_metric,
+    static_fit_config,
 )
-from motion4d.fourd.metrics import covisibility_mask, psnr, ssim_metric
-from motion4d.synth.dynamic_scene import make_dynamic_scene
+from motion4d.synth.dynamic_scene import make_dynamic_scene, write_dynamic_scene
 
 import torch  # isort: skip
+
+VARIANTS = {
+    # name: (init, background, reset_every, prune_large)
+    "before": ("box", "black", 0, False),
+    "frustum": ("frustum", "black", 0, False),
+    "triangulate": ("triangulate", "black", 0, False),
+    "stereo": ("stereo", "black", 0, False),
+    "auto": ("auto-nodepth", "black", 0, False),
+    "depth": ("depth", "black", 0, False),
+    "+reset": ("auto-nodepth", "black", None, False),
+    "+prune": ("auto-nodepth", "black", None, True),
+}
 
 
 class _Budget(Exception):
     pass
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", default=None, help="unused (synthetic scene)")
-    parser.add_argument("--size", type=int, default=128)
-    parser.add_argument("--views", type=int, default=24)
-    parser.add_argument("--iters", type=int, default=1500)
-    parser.add_argument("--budget", type=float, default=300.0, help="seconds of fitting")
-    parser.add_argument("--num-init", type=int, default=10000)
-    parser.add_argument("--max-gaussians", type=int, default=40000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument(
-        "--test-height",
-        type=float,
-        default=1.3,
-        help="height of the held-out cameras (training ring at 1.6)",
-    )
-    args = parser.parse_args()
-    sc = make_dynamic_scene(
-        "static",
-        views=args.views,
-        frames=1,
-        size=args.size,
-        test_views=4,
-        test_height=args.test_height,
-    )
-    pts, cols = points_from_depth(
-        [f.camera for f in sc.train],
-        [f.depth for f in sc.train],
-        [f.image for f in sc.train],
-        per_view=max(args.num_init // len(sc.train), 1),
-        rng=args.seed,
-    )
-    g = Gaussians.from_points(pts, cols, rng=args.seed)
-    stop = int(0.6 * args.iters)
-    strategy = DensifyStrategy(start=100, stop=stop, every=100, max_gaussians=args.max_gaussians)
-    cfg = FitConfig(iters=args.iters, densify=strategy, seed=args.seed)
-    load0 = os.getloadavg()[0]
+def _box_start(scene, num, seed):
+    cams = scene.cameras
+    centres = np.array([-(c.R.T @ c.t) for c in cams])
+    r = np.linalg.norm(centres - centres.mean(0), axis=1).max()
+    lo, hi = centres.mean(0) - r, centres.mean(0) + r
+    return Gaussians.random((lo, hi), num, rng=seed)
+
+
+def _score(model, test):
+    ps, ss = [], []
+    with torch.no_grad():
+        for img, cam, t in zip(test.images, test.cameras, test.times, strict=True):
+            out = model.render(cam, float(t)).color.clamp(0, 1).numpy()
+            ps.append(psnr(out, img))
+            ss.append(ssim_metric(out, img))
+    return float(np.mean(ps)), float(np.mean(ss))
+
+
+def fit_variant(train, init, background, reset_every, prune_large, iters, budget, seed, num):
+    """Fit one variant; returns (model, iterations done, seconds, init source, #init)."""
+    bg = {"black": (0.0, 0.0, 0.0), "white": (1.0, 1.0, 1.0), "dataset": train.background}
+    densify = {"reset_every": reset_every}
+    if not prune_large:
+        densify.update(prune_scale3d=None, prune_scale2d=None)
+    cfg = static_fit_config(iters, background=bg[background], seed=seed, **densify)
     t0 = time.perf_counter()
+    if init == "box":
+        g, source = _box_start(train, num, seed), "box"
+    elif init == "auto-nodepth":  # what fit4d does on a scene without depth maps
+        start = initial_points(replace(train, depths=None), method="auto", num=num, rng=seed)
+        g, source = Gaussians.from_points(start.points, start.colors, rng=seed), start.source
+    else:
+        start = initial_points(train, method=init, num=num, rng=seed)
+        g, source = Gaussians.from_points(start.points, start.colors, rng=seed), start.source
+    n0 = len(g)
     done = [0]
 
-    def cb(step: int, loss: float) -> None:
+    def cb(step, info):
         done[0] = step + 1
-        if time.perf_counter() - t0 > args.budget:
+        if time.perf_counter() - t0 > budget:
             raise _Budget
 
     try:
-        fit_static(
-            np.stack([f.image for f in sc.train]),
-            [f.camera for f in sc.train],
-            g,
-            config=cfg,
-            callback=cb,
-        )
+        fit_static(train.images, train.cameras, g, config=cfg, callback=cb)
     except _Budget:
         for k in g.params:
             g.params[k] = g.params[k].detach()
     elapsed = time.perf_counter() - t0
-    load1 = os.getloadavg()[0]
-    train_depths = [f.depth for f in sc.train]
-    train_cams = [f.camera for f in sc.train]
-    ps, ss, mps, mss, cover = [], [], [], [], []
-    with torch.no_grad():
-        for fr in sc.test:
-            img = g.render(fr.camera).color.clamp(0, 1).numpy()
-            mask = covisibility_mask(fr.depth, fr.camera, train_depths, train_cams)
-            ps.append(psnr(img, fr.image))
-            ss.append(ssim_metric(img, fr.image))
-            mps.append(psnr(img, fr.image, mask=mask))
-            mss.append(ssim_metric(img, fr.image, mask=mask))
-            cover.append(mask.mean())
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(
-        "| size | views | test height | iters done | Gaussians | fit s | load | test PSNR dB "
-        "| test SSIM | covisible % | test mPSNR dB | test mSSIM | peak MB |"
+    meta = {"background": list(cfg.background), "times": [0.0]}
+    return StaticModel(g, meta), done[0], elapsed, source, n0
+
+
+def spheres(args):
+    sc = make_dynamic_scene(
+        "spheres", views=12, frames=1, size=args.size, test_views=12, test_height=1.6
     )
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    with tempfile.TemporaryDirectory() as tmp:
+        write_dynamic_scene(Path(tmp) / "s", sc)
+        train = load_scene(Path(tmp) / "s", "train")
+        test = load_scene(Path(tmp) / "s", "test")
+    print(f"spheres scene, {args.size} px, 12 train / {len(test.images)} test views")
     print(
-        f"| {args.size} | {args.views} | {args.test_height} | {done[0]} | {len(g)} | "
-        f"{elapsed:.0f} | {load0:.1f}-{load1:.1f} | {np.mean(ps):.2f} | {np.mean(ss):.3f} | "
-        f"{100 * np.mean(cover):.1f} | {np.mean(mps):.2f} | {np.mean(mss):.3f} | {peak:.0f} |"
+        "| variant | start | init points | iters done | Gaussians | fit s | load "
+        "| train PSNR dB | held-out PSNR dB | held-out SSIM |"
     )
+    print("|---|---|---:|---:|---:|---:|---|---:|---:|---:|")
+    for name in args.variants.split(","):
+        init, bg, reset, prune = VARIANTS[name]
+        l0 = os.getloadavg()[0]
+        model, done, sec, source, n0 = fit_variant(
+            train, init, bg, reset, prune, args.iters, args.budget, args.seed, args.num_init
+        )
+        l1 = os.getloadavg()[0]
+        tr, _ = _score(model, train)
+        te, se = _score(model, test)
+        print(
+            f"| {name} | {source} | {n0} | {done} | {len(model.gaussians)} | {sec:.0f} | "
+            f"{l0:.1f}-{l1:.1f} | {tr:.2f} | {te:.2f} | {se:.3f} |",
+            flush=True,
+        )
+
+
+def mujoco(args):
+    root = Path(args.data) / "mujoco"
+    if not root.is_dir():
+        raise SystemExit(f"no MuJoCo scenes under {args.data}")
+    print(f"MuJoCo scenes at max {args.max_size} px, static baseline")
+    print(
+        "| scene | background | size | start | iters done | Gaussians | fit s | load "
+        "| train PSNR dB | held-out PSNR dB | held-out SSIM |"
+    )
+    print("|---|---|---|---|---:|---:|---:|---|---:|---:|---:|")
+    for d in sorted(p for p in root.iterdir() if (p / "transforms_train.json").is_file()):
+        for bg in args.backgrounds.split(","):
+            bgc = None if bg == "dataset" else (0.0, 0.0, 0.0)
+            train = load_scene(d, "train", max_size=args.max_size, background=bgc)
+            test = load_scene(d, "test", max_size=args.max_size)  # scored on white (D-NeRF)
+            l0 = os.getloadavg()[0]
+            model, done, sec, source, _ = fit_variant(
+                train,
+                "auto",
+                "dataset",
+                None,
+                True,
+                args.iters,
+                args.budget,
+                args.seed,
+                args.num_init,
+            )
+            l1 = os.getloadavg()[0]
+            tr, _ = _score(model, train)
+            te, se = _score(model, test)
+            print(
+                f"| {d.name} | {bg} {train.background[0]:.0f} | {train.width}x{train.height} | "
+                f"{source} | {done} | {len(model.gaussians)} | {sec:.0f} | {l0:.1f}-{l1:.1f} | "
+                f"{tr:.2f} | {te:.2f} | {se:.3f} |",
+                flush=True,
+            )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--suite", choices=("spheres", "mujoco"), default="spheres")
+    parser.add_argument("--data", default="../shared/data/fourd")
+    parser.add_argument("--size", type=int, default=128)
+    parser.add_argument("--max-size", type=int, default=200)
+    parser.add_argument("--iters", type=int, default=2000)
+    parser.add_argument("--budget", type=float, default=300.0, help="seconds per fit")
+    parser.add_argument("--num-init", type=int, default=20000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--variants", default="before,frustum,triangulate,stereo,auto,depth,+reset,+prune"
+    )
+    parser.add_argument("--backgrounds", default="dataset,black")
+    args = parser.parse_args()
+    torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
+    spheres(args) if args.suite == "spheres" else mujoco(args)
 
 
 if __name__ == "__main__":

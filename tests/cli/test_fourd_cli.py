@@ -93,3 +93,79 @@ def test_errors_one_line_exit_2(scene, tmp_path, capsys):
     assert run(["fit4d", str(bad), "-o", str(tmp_path / "o2")]) == 2
     assert "time" in capsys.readouterr().err
     assert not (tmp_path / "o2").exists()
+
+
+@pytest.fixture(scope="module")
+def fitted(scene, tmp_path_factory):
+    out = tmp_path_factory.mktemp("fit") / "model"
+    assert run(["fit4d", str(scene), "-o", str(out), "--iters", "5", "--max-size", "12"]) == 0
+    return out
+
+
+def test_export4d_and_render_any_time(fitted, scene, tmp_path):
+    from motion4d.fourd import load_model
+    from motion4d.io.image import read_image
+    from motion4d.io.ply import read_gaussian_ply
+
+    model = load_model(fitted)
+    assert model.model_type == "static" and model.meta["width"] == 12
+    assert run(["export4d", str(fitted), "-o", str(tmp_path / "m.npz"), "--format", "npz"]) == 0
+    z = np.load(tmp_path / "m.npz")
+    np.testing.assert_allclose(z["means"][0], model.means_at(0.0))
+    seq = tmp_path / "seq"
+    code = run(
+        ["export4d", str(fitted), "-o", str(seq), "--format", "ply-sequence", "--num-times", "3"]
+    )
+    assert code == 0 and len(list(seq.glob("*.ply"))) == 3
+    assert read_gaussian_ply(seq / "t0002.ply").num_gaussians == len(model.gaussians)
+    test = str(scene / "transforms_test.json")
+    out = tmp_path / "r"
+    args = ["render4d", str(fitted), "--transforms", test, "-o", str(out), "--time", "0.5"]
+    assert run([*args, "--max-size", "12", "--model", "static"]) == 0
+    first = json.loads((scene / "transforms_test.json").read_text())["frames"][0]["file_path"]
+    assert read_image(out / (first[2:] + ".png")).shape == (12, 12, 3)
+
+
+def test_bad_input_one_line_exit_2_nothing_written(fitted, scene, tmp_path, capsys):
+    from motion4d.fourd import StaticModel, load_model
+
+    test = str(scene / "transforms_test.json")
+
+    def fails(args, *words):
+        assert run(args) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and all(w in err for w in words), err
+
+    out = tmp_path / "r"
+    fails(
+        ["render4d", str(fitted), "--transforms", test, "-o", str(out), "--time", "1.5"], "[0, 1]"
+    )
+    fails(
+        ["render4d", str(fitted), "--transforms", test, "-o", str(out), "--model", "dynamic3d"],
+        "dynamic3d",
+    )
+    model = load_model(fitted)
+    model.gaussians.params["scales"][0, 0] = float("nan")
+    StaticModel(model.gaussians, model.meta).save(tmp_path / "nan.npz")
+    fails(["render4d", str(tmp_path / "nan.npz"), "--transforms", test, "-o", str(out)], "NaN")
+    fails(["export4d", str(fitted), "-o", str(tmp_path / "x"), "--format", "obj"], "format")
+    assert not out.exists() and not (tmp_path / "x").exists()
+    # inconsistent image sizes in a scene
+    import shutil
+
+    from motion4d.io.image import write_image
+
+    bad = tmp_path / "bad"
+    shutil.copytree(scene, bad)
+    data = json.loads((bad / "transforms_train.json").read_text())
+    first = data["frames"][0]["file_path"][2:] + ".png"
+    for fr in data["frames"]:
+        fr.pop("w", None)
+        fr.pop("h", None)
+    data.pop("w")
+    data.pop("h")
+    (bad / "transforms_train.json").write_text(json.dumps(data))
+    write_image(bad / first, np.zeros((10, 16, 3)))
+    fails(["fit4d", str(bad), "-o", str(tmp_path / "o")], "size")
+    assert not (tmp_path / "o").exists()
+    fails(["fit4d", str(scene), "-o", str(fitted)], "not empty")

@@ -8,11 +8,13 @@ in this order:
 1. ``points``: the point cloud shipped with the scene (COLMAP ``points3D``, a PLY next
    to ``transforms.json`` as nerfstudio does, Panoptic's ``init_pt_cld.npz``);
 2. ``depth``: pixels of the training views' depth maps, back-projected;
-3. ``triangulate``: SIFT features matched between training views taken at the same
+3. ``triangulate`` and ``stereo``: SIFT features matched between training views taken at the same
    time, kept when they satisfy the epipolar constraint of the *known* cameras
    (Sampson distance, [2]_ 11.4.3), triangulated linearly ([2]_ 12.2,
    `motion4d.geometry.triangulate_dlt`) and kept when in front of both cameras, with
-   small reprojection error and enough parallax; coloured from the images;
+   small reprojection error and enough parallax; and plane-sweep stereo between
+   neighbouring views (`stereo_points`), which also matches the weakly textured
+   surfaces where SIFT finds few features on small images; coloured from the images;
 4. ``frustum``: random points inside the cameras' common view (drawn along rays of the
    training cameras and kept when most training cameras see them), never uniform in a
    box.
@@ -26,6 +28,7 @@ References
    for Real-Time Radiance Field Rendering", ACM Transactions on Graphics 42(4), 2023.
 .. [2] R. Hartley, A. Zisserman, "Multiple View Geometry in Computer Vision", 2nd
    ed., Cambridge University Press, 2004.
+.. [3] R. T. Collins, "A space-sweep approach to true multi-image matching", CVPR 1996.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ __all__ = [
     "common_view_points",
     "initial_points",
     "points_from_depth",
+    "stereo_points",
     "triangulate_views",
 ]
 
@@ -284,6 +288,90 @@ def triangulate_views(
     return np.concatenate(pts_all), np.concatenate(cols_all)
 
 
+def stereo_points(
+    images: Sequence[np.ndarray],
+    cameras: Sequence[Camera],
+    *,
+    times: Sequence[float] | None = None,
+    num_depths: int = 128,
+    depth_range: tuple[float, float] = (0.1, 6.0),
+    window: int = 5,
+    max_cost: float = 1e-3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points from plane-sweep stereo between each view and its two nearest views.
+
+    For each training view and each of `num_depths` fronto-parallel planes (depths
+    log-spaced in `depth_range` times the camera's distance to the cameras' common
+    target), the two nearest views taken at the same time are warped onto the view
+    by the plane's homography ``K_j (R + t e3^T / d) K_i^-1`` (plane sweep, [3]_;
+    [2]_ 13.1) and compared by the window-averaged squared colour
+    difference. A pixel's depth is kept when both neighbours pick the same plane (within
+    two steps) and the mean cost is below `max_cost`: textured and low-texture
+    surfaces alike (where SIFT finds few features on small images), occlusions rejected
+    by the disagreement. The points are the pixels lifted at their depth, coloured from
+    the view.
+
+    Returns
+    -------
+    points : ndarray of shape (N, 3)
+    colors : ndarray of shape (N, 3)
+    """
+    import cv2
+
+    cams = list(cameras)
+    ts = np.zeros(len(cams)) if times is None else np.asarray(times, float)
+    cen = _centres(cams)
+    target = _look_point(cams)
+    shift = np.array([[1.0, 0, 0.5], [0, 1, 0.5], [0, 0, 1]])  # motion4d <-> OpenCV pixels
+    e3 = np.array([0.0, 0.0, 1.0])
+    pts_all, cols_all = [], []
+    for i, ci in enumerate(cams):
+        same = np.nonzero(np.isclose(ts, ts[i]) & (np.arange(len(cams)) != i))[0]
+        if len(same) < 2:
+            continue
+        nbrs = same[np.argsort(np.linalg.norm(cen[same] - cen[i], axis=1))][:2]
+        dist = max(float(np.linalg.norm(cen[i] - target)), 1e-6)
+        depths = dist * np.exp(np.linspace(*np.log(depth_range), num_depths))
+        ref = np.asarray(images[i], np.float32)
+        h, w = ref.shape[:2]
+        kinv = np.linalg.inv(ci.K)
+        best = []
+        total = np.zeros((num_depths, h, w), np.float32)
+        for j in nbrs:
+            cj = cams[j]
+            rot = cj.R @ ci.R.T
+            tr = cj.t - rot @ ci.t
+            src = np.asarray(images[j], np.float32)
+            cost = np.empty((num_depths, h, w), np.float32)
+            for k, d in enumerate(depths):
+                hom = np.linalg.inv(shift) @ cj.K @ (rot + np.outer(tr, e3) / d) @ kinv @ shift
+                warped = cv2.warpPerspective(
+                    src,
+                    hom,
+                    (w, h),
+                    flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                    borderMode=cv2.BORDER_CONSTANT,
+                    borderValue=(-9.0, -9.0, -9.0),
+                )
+                err = np.minimum(((warped - ref) ** 2).sum(-1), 1.0)
+                err[warped[..., 0] < -1] = 4.0  # outside the neighbour's image
+                cost[k] = cv2.boxFilter(err, -1, (window, window), borderType=cv2.BORDER_REFLECT)
+            best.append(cost.argmin(0))
+            total += cost
+        idx = total.argmin(0)
+        ok = (np.abs(best[0] - best[1]) <= 2) & (total.min(0) / 2 < max_cost)
+        ys, xs = np.nonzero(ok)
+        if not len(ys):
+            continue
+        z = depths[idx[ys, xs]]
+        rays = np.column_stack([xs + 0.5, ys + 0.5, np.ones(len(xs))]) @ kinv.T
+        pts_all.append((rays * z[:, None] - ci.t) @ ci.R)
+        cols_all.append(ref[ys, xs])
+    if not pts_all:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    return np.concatenate(pts_all), np.concatenate(cols_all)
+
+
 def _subsample(pts, cols, num, gen):
     if len(pts) <= num:
         return pts, cols
@@ -317,6 +405,13 @@ def _from_triangulation(scene, num, gen):
     return _subsample(pts, cols, num, gen)
 
 
+def _from_stereo(scene, num, gen):
+    pts, cols = stereo_points(scene.images, scene.cameras, times=scene.times)
+    if len(pts) < 2:
+        return None
+    return _subsample(pts, cols, num, gen)
+
+
 def _from_frustum(scene, num, gen):
     return common_view_points(scene.cameras, scene.images, num, rng=gen)
 
@@ -325,6 +420,9 @@ INIT_METHODS.register("points", _from_points, summary="the scene's point cloud (
 INIT_METHODS.register("depth", _from_depth, summary="back-projected depth maps")
 INIT_METHODS.register(
     "triangulate", _from_triangulation, summary="SIFT matches triangulated with the known cameras"
+)
+INIT_METHODS.register(
+    "stereo", _from_stereo, summary="plane-sweep stereo between neighbouring views"
 )
 INIT_METHODS.register("frustum", _from_frustum, summary="random inside the cameras' common view")
 
@@ -342,16 +440,15 @@ def initial_points(
     Parameters
     ----------
     scene : SceneData
-    method : {"auto", "points", "depth", "triangulate", "frustum"}, default "auto"
-        "auto": points, else depth, else triangulation (topped up with common-view
-        points to `num` when it gives fewer than `min_triangulated`... see below),
-        else common-view points.
+    method : {"auto", "points", "depth", "triangulate", "stereo", "frustum"}
+        "auto" (default): points, else depth, else the triangulated and stereo points
+        together (see `min_triangulated`), else common-view points.
     num : int, default 20000
         Most points returned.
     min_triangulated : int, default 500
-        With "auto", triangulated points are used when at least this many survive;
-        they are then topped up with common-view points to a tenth of their number
-        (so untextured, distant regions start with some Gaussians).
+        With "auto", triangulated + stereo points are used when at least this many
+        survive; they are then topped up with common-view points (a tenth of their
+        number) so that regions no view pair matched start with some Gaussians.
     rng : int, Generator or None
 
     Returns
@@ -373,12 +470,21 @@ def initial_points(
         got = INIT_METHODS.get(name)(scene, num, gen)
         if got is not None:
             return InitPoints(*got, source=name)
-    got = _from_triangulation(scene, num, gen)
-    if got is not None and len(got[0]) >= min_triangulated:
-        extra = common_view_points(scene.cameras, scene.images, max(len(got[0]) // 10, 2), rng=gen)
+    parts, names = [], []
+    for name, fn in (("triangulate", _from_triangulation), ("stereo", _from_stereo)):
+        got = fn(scene, num, gen)
+        if got is not None:
+            parts.append(got)
+            names.append(name)
+    have = sum(len(p[0]) for p in parts)
+    if have >= min_triangulated:
+        pts = np.concatenate([p[0] for p in parts])
+        cols = np.concatenate([p[1] for p in parts])
+        pts, cols = _subsample(pts, cols, num, gen)
+        extra = common_view_points(scene.cameras, scene.images, max(len(pts) // 10, 2), rng=gen)
         return InitPoints(
-            np.concatenate([got[0], extra[0]]),
-            np.concatenate([got[1], extra[1]]),
-            source="triangulate",
+            np.concatenate([pts, extra[0]]),
+            np.concatenate([cols, extra[1]]),
+            source="+".join(names),
         )
     return InitPoints(*_from_frustum(scene, num, gen), source="frustum")

@@ -127,6 +127,21 @@ def _static_objects(offset: np.ndarray) -> list[Primitive]:
     ]
 
 
+def _sphere_objects(offset: np.ndarray) -> list[Primitive]:
+    """Three textured spheres of different sizes, floating (no floor)."""
+    spheres = (
+        ("left", 0.45, (-0.7, 0.35, 0.45), (0.9, 0.45, 0.3), 21),
+        ("right", 0.35, (0.65, -0.3, 0.2), (0.3, 0.5, 0.9), 22),
+        ("top", 0.3, (0.1, 0.5, 0.95), (0.45, 0.85, 0.4), 23),
+    )
+    return [
+        Primitive(
+            n, "sphere", _fixed(r * np.eye(3), offset + np.array(c)), np.array(col), sd, False
+        )
+        for n, r, c, col, sd in spheres
+    ]
+
+
 def _rigid_objects(offset: np.ndarray) -> list[Primitive]:
     def box(t: float) -> tuple[np.ndarray, np.ndarray]:
         rot = _rot((0.3, 0.5, 1.0), 2.0 * t)
@@ -194,6 +209,7 @@ def scene_objects(name: str) -> list[Primitive]:
     z = np.zeros(3)
     groups = {
         "static": lambda: _static_objects(z),
+        "spheres": lambda: _sphere_objects(z),
         "rigid": lambda: _rigid_objects(z),
         "articulated": lambda: _articulated_objects(z),
         "deforming": lambda: _deforming_objects(z),
@@ -203,12 +219,16 @@ def scene_objects(name: str) -> list[Primitive]:
             + _deforming_objects(np.array([0.8, 0.7, 0.0]))
         ),
     }
-    return groups[name]() + _background()
+    background = _background()
+    if name == "spheres":  # the distant textured sky only
+        background = [p for p in background if p.shape == "sky"]
+    return groups[name]() + background
 
 
 #: Scene names and one-line descriptions.
 SCENES = {
     "static": "three static textured objects on a floor (the static 3DGS baseline)",
+    "spheres": "three static textured spheres before a distant textured sky (no floor)",
     "rigid": "a box and a ball moving and rotating rigidly",
     "articulated": "a two-part arm bending at a joint",
     "deforming": "a blob squashing, stretching and shearing smoothly",
