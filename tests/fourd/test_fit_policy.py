@@ -9,10 +9,10 @@ from motion4d.fourd import (  # noqa: E402
     DensifyStrategy,
     FitConfig,
     Gaussians,
+    densify_ops,
     fit_static,
     static_fit_config,
 )
-from motion4d.fourd import densify_ops  # noqa: E402
 from motion4d.types import Camera  # noqa: E402
 
 

@@ -11,7 +11,7 @@ from motion4d.io.scene import read_transforms
 
 pytest.importorskip("torch")
 
-from motion4d.fourd.data import load_cameras, load_scene  # noqa: E402
+from motion4d.fourd.data import load_cameras, load_scene
 
 
 def _rgba(path, h=24, w=32):
