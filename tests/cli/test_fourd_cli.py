@@ -114,6 +114,11 @@ def test_dynamic_models_fit_render_export(model, tmp_path):
     assert run(["render4d", str(out), "--transforms", str(test), "-o", str(renders)]) == 0
     frames = json.loads(test.read_text())["frames"]
     assert all((renders / (fr["file_path"][2:] + ".png")).is_file() for fr in frames)
+    seq = tmp_path / "seq"
+    code = run(
+        ["export4d", str(out), "-o", str(seq), "--format", "ply-sequence", "--num-times", "3"]
+    )
+    assert code == 0 and len(list(seq.glob("*.ply"))) == 3
 
 
 @pytest.fixture(scope="module")
