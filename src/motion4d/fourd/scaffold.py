@@ -61,25 +61,33 @@ from motion4d.types import Camera
 __all__ = ["MotionScaffold", "ScaffoldModel", "curve_distance_edges", "lift_tracks"]
 
 
-def lift_tracks(scene, *, max_corners: int = 300) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def lift_tracks(
+    scene, *, max_corners: int = 300, min_fraction: float = 0.5
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """3D trajectories of KLT tracks of every camera, lifted with the scene's depth.
+
+    Tracks seen (with finite depth) in at least `min_fraction` of the times are kept; their
+    3D positions at the other times are interpolated linearly in time (held constant
+    beyond the first and last sighting), and their 2D positions there are NaN, so the
+    track loss only sees what was tracked.
 
     Parameters
     ----------
     scene : SceneData
-        With `depths` and camera indices (`views`); every camera must see every time
-        for its tracks to count (a camera seeing fewer than two times is skipped).
+        With `depths` and camera indices (`views`); a camera whose images do not cover
+        every time is skipped.
     max_corners : int, default 300
         Corners tracked per camera.
+    min_fraction : float, default 0.5
 
     Returns
     -------
     points : ndarray of shape (T, P, 3)
-        World positions at the scene's unique times (tracks seen at every time).
+        World positions at the scene's unique times.
     pixels : ndarray of shape (T, P, 2)
-        The 2D track positions.
+        The 2D track positions (pixel centres at +0.5), NaN where not tracked.
     views : ndarray of shape (P,), int
-        Index of the image sequence (camera) that tracked each point.
+        The image index of the first frame of the camera that tracked each point.
     """
     from motion4d.geometry.camera import backproject
     from motion4d.track import track_klt
@@ -89,6 +97,7 @@ def lift_tracks(scene, *, max_corners: int = 300) -> tuple[np.ndarray, np.ndarra
     times = scene.unique_times
     out_pts, out_px, out_v = [], [], []
     views = scene.views if (scene.views >= 0).all() else np.zeros(len(scene.times), int)
+    h, w = scene.height, scene.width
     for v in np.unique(views):
         sel = np.nonzero(views == v)[0]
         sel = sel[np.argsort(scene.times[sel])]
@@ -97,25 +106,30 @@ def lift_tracks(scene, *, max_corners: int = 300) -> tuple[np.ndarray, np.ndarra
         tracks = track_klt(scene.images[sel], max_features=max_corners)
         # KLT positions are array indices; the camera model puts pixel centres at +0.5
         px = tracks.points.astype(np.float64) + 0.5
-        ok = np.isfinite(px).all(axis=(0, 2))
-        px = px[:, ok]
-        if px.shape[1] == 0:
-            continue
-        h, w = scene.height, scene.width
-        pts = np.empty((len(sel), px.shape[1], 3))
-        good = np.ones(px.shape[1], bool)
+        seen = np.isfinite(px).all(axis=2)
+        pts = np.full((*px.shape[:2], 3), np.nan)
         for k, i in enumerate(sel):
-            col = np.clip(np.floor(px[k, :, 0]).astype(int), 0, w - 1)
-            row = np.clip(np.floor(px[k, :, 1]).astype(int), 0, h - 1)
+            uv = np.where(seen[k, :, None], px[k], 0.5)
+            col = np.clip(np.floor(uv[:, 0]).astype(int), 0, w - 1)
+            row = np.clip(np.floor(uv[:, 1]).astype(int), 0, h - 1)
             z = scene.depths[i][row, col].astype(np.float64)
-            seen = np.isfinite(z) & (z > 0)
-            good &= seen
-            pts[k] = backproject(scene.cameras[i], px[k], np.where(seen, z, 1.0))
-        out_pts.append(pts[:, good])
-        out_px.append(px[:, good])
-        out_v.append(np.full(int(good.sum()), int(sel[0])))
+            seen[k] &= np.isfinite(z) & (z > 0)
+            lifted = backproject(scene.cameras[i], uv, np.where(seen[k], z, 1.0))
+            pts[k, seen[k]] = lifted[seen[k]]
+        keep = seen.sum(axis=0) >= max(2, int(np.ceil(min_fraction * len(times))))
+        if not keep.any():
+            continue
+        pts, seen, px = pts[:, keep], seen[:, keep], px[:, keep]
+        for n in np.nonzero(~seen.all(axis=0))[0]:
+            ok = seen[:, n]
+            for c in range(3):
+                pts[:, n, c] = np.interp(times, times[ok], pts[ok, n, c])
+        px[~seen] = np.nan
+        out_pts.append(pts)
+        out_px.append(px)
+        out_v.append(np.full(pts.shape[1], int(sel[0])))
     if not out_pts or sum(p.shape[1] for p in out_pts) < 4:
-        raise ValueError("scaffold found fewer than 4 tracks seen at every time")
+        raise ValueError("scaffold found fewer than 4 tracks with depth in half the times")
     return np.concatenate(out_pts, 1), np.concatenate(out_px, 1), np.concatenate(out_v)
 
 
@@ -422,6 +436,7 @@ class ScaffoldModel(Model4D):
             # track loss: nodes tracked by this image's camera stay on their 2D tracks
             k = tindex[float(scene.times[i])]
             mine = torch.from_numpy(track_views == _sequence_id(scene, i))
+            mine &= torch.isfinite(px_t[k]).all(dim=1)
             if bool(mine.any()):
                 cam = scene.cameras[i]
                 x = scaffold.trans[k][mine] @ f(cam.R).T + f(cam.t)
