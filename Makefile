@@ -37,6 +37,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/segmentation.py --data $(DATA) | tee bench_out/segmentation.md
 	$(BIN)/python benchmarks/raster.py | tee bench_out/raster.md
 	$(BIN)/python benchmarks/fourd.py | tee bench_out/fourd.md
+	$(BIN)/python benchmarks/fourd.py --suite mujoco --data $(DATA)/fourd | tee bench_out/fourd_mujoco.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -163,7 +163,10 @@ def mujoco(args):
         "| train PSNR dB | held-out PSNR dB | held-out SSIM |"
     )
     print("|---|---|---|---|---:|---:|---:|---|---:|---:|---:|")
-    for d in sorted(p for p in root.iterdir() if (p / "transforms_train.json").is_file()):
+    scenes = sorted(p for p in root.iterdir() if (p / "transforms_train.json").is_file())
+    if args.scenes:
+        scenes = [p for p in scenes if p.name in args.scenes.split(",")]
+    for d in scenes:
         for bg in args.backgrounds.split(","):
             bgc = None if bg == "dataset" else (0.0, 0.0, 0.0)
             train = load_scene(d, "train", max_size=args.max_size, background=bgc)
@@ -205,6 +208,7 @@ def main() -> None:
         "--variants", default="before,frustum,triangulate,stereo,auto,depth,+reset,+prune"
     )
     parser.add_argument("--backgrounds", default="dataset,black")
+    parser.add_argument("--scenes", default="", help="comma-separated MuJoCo scene names")
     args = parser.parse_args()
     torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
     spheres(args) if args.suite == "spheres" else mujoco(args)

@@ -142,7 +142,11 @@ def fit4d(
 
 
 def write_model_outputs(output: Path, model) -> None:
-    """OUT/model.npz, OUT/trajectories.npz (means (T, N, 3), times (T,)), OUT/ply/*.ply."""
+    """OUT/model.npz, OUT/trajectories.npz (means (T, N, 3), times (T,)), OUT/ply/*.ply.
+
+    One PLY per training time (``t0000.ply`` ...); a model that does not vary with
+    time (``static``) writes only ``t0000.ply``, valid at every time.
+    """
     import numpy as np
 
     from motion4d.io.atomic import atomic_path
@@ -151,7 +155,7 @@ def write_model_outputs(output: Path, model) -> None:
     means, times = model.trajectories()
     output.mkdir(parents=True, exist_ok=True)
     (output / "ply").mkdir(exist_ok=True)
-    for i, t in enumerate(times):
+    for i, t in enumerate(times if model.time_varying else times[:1]):
         write_gaussian_ply(output / "ply" / f"t{i:04d}.ply", model.gaussians_at(float(t)).to_ply())
     with atomic_path(output / "trajectories.npz") as tmp, open(tmp, "wb") as fh:
         np.savez(fh, means=means.astype(np.float32), times=times)

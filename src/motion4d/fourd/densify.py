@@ -56,8 +56,10 @@ class DensifyStrategy:
         Gaussians more transparent than this are removed.
     reset_every : int or None, default None
         Opacities are clamped to 0.01 every `reset_every` iterations before `stop`;
-        None gives ``stop // 5`` (rounded to a multiple of `every`): [1]_ resets every
-        3000 of its 15000 densification steps. 0 disables the reset.
+        None gives ``stop // 5`` rounded to a multiple of `every`, at least three
+        refinements apart ([1]_ resets every 3000 of its 15000 densification steps, 30
+        refinements apart; a reset at every refinement of a short fit leaves the
+        Gaussians no time to recover before the next prune). 0 disables the reset.
     prune_scale3d : float or None, default 0.1
         After the first reset, Gaussians with max scale above this fraction of the
         scene extent are pruned ([1]_); None disables it.
@@ -98,7 +100,7 @@ class DensifyStrategy:
         """Steps between opacity resets (0: never)."""
         if self.reset_every is not None:
             return int(self.reset_every)
-        return max(self.every, (self.stop // 5) // self.every * self.every)
+        return max(3 * self.every, (self.stop // 5) // self.every * self.every)
 
     # -- policy: when ----------------------------------------------------------------
 

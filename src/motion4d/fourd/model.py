@@ -66,6 +66,8 @@ class Model4D(abc.ABC):
         Registry name, written into model files.
     min_times : int
         Fewest distinct training times (dynamic models: 2); see `check_scene`.
+    time_varying : bool
+        False for the static model: ``fit4d`` then writes one PLY for all times.
     meta : dict
         JSON-able facts saved with the model: ``background`` (3 floats), ``width``,
         ``height``, ``times`` (the training times), the scene and the fit settings.
@@ -74,6 +76,8 @@ class Model4D(abc.ABC):
     model_type: ClassVar[str] = ""
     #: Fewest distinct training times the model can be fitted to.
     min_times: ClassVar[int] = 1
+    #: Whether the Gaussians change with time (False: one PLY stands for every time).
+    time_varying: ClassVar[bool] = True
     meta: dict[str, Any]
 
     @classmethod

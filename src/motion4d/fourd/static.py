@@ -12,6 +12,7 @@ References
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -61,6 +62,7 @@ class StaticModel(Model4D):
     """
 
     model_type = "static"
+    time_varying = False
 
     def __init__(self, gaussians: Gaussians, meta: dict | None = None) -> None:
         self.gaussians = gaussians
@@ -96,7 +98,9 @@ class StaticModel(Model4D):
         **densify
             `DensifyStrategy` fields for `static_fit_config`.
         """
-        start = initial_points(scene, method=init, num=num_init, rng=seed)
+        # one set for all times: views of any time may be matched with each other
+        flat = replace(scene, times=np.zeros(len(scene.times)))
+        start = initial_points(flat, method=init, num=num_init, rng=seed)
         g = Gaussians.from_points(start.points, start.colors, rng=seed)
         cfg = config or static_fit_config(iters, background=scene.background, seed=seed, **densify)
         res = fit_static(scene.images, scene.cameras, g, config=cfg, callback=callback)
