@@ -99,8 +99,11 @@ def fit_variant(train, init, background, reset_every, prune_large, iters, budget
     t0 = time.perf_counter()
     if init == "box":
         g, source = _box_start(train, num, seed), "box"
-    elif init == "auto-nodepth":  # what fit4d does on a scene without depth maps
-        start = initial_points(replace(train, depths=None), method="auto", num=num, rng=seed)
+    elif init.startswith("auto"):  # what fit4d does (static: views of all times matched)
+        flat = replace(train, times=np.zeros(len(train.times)))
+        if init == "auto-nodepth":
+            flat = replace(flat, depths=None)
+        start = initial_points(flat, method="auto", num=num, rng=seed)
         g, source = Gaussians.from_points(start.points, start.colors, rng=seed), start.source
     else:
         start = initial_points(train, method=init, num=num, rng=seed)

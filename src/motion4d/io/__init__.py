@@ -19,12 +19,15 @@ from motion4d.io.hopkins import (
     read_trajectories,
 )
 from motion4d.io.image import fit_size, read_image, resize_images, write_image
-from motion4d.io.ply import GaussianPly, read_gaussian_ply, write_gaussian_ply
+from motion4d.io.panoptic import read_panoptic, read_panoptic_points
+from motion4d.io.ply import GaussianPly, read_gaussian_ply, read_ply_vertices, write_gaussian_ply
 from motion4d.io.scene import (
     SceneFrame,
     SceneSplit,
     find_transforms,
     load_split_images,
+    read_rgba,
+    read_scene_points,
     read_transforms,
     write_transforms,
 )
@@ -50,6 +53,11 @@ __all__ = [
     "read_hopkins",
     "read_image",
     "read_kitti_flow",
+    "read_panoptic",
+    "read_panoptic_points",
+    "read_ply_vertices",
+    "read_rgba",
+    "read_scene_points",
     "read_trajectories",
     "read_transforms",
     "resize_images",
