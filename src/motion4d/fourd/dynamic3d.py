@@ -161,6 +161,7 @@ class DynamicGaussians(Model4D):
     """
 
     model_type = "dynamic3d"
+    min_times = 2
 
     def __init__(
         self, base: Gaussians, means: Tensor, quats: Tensor, meta: dict | None = None
@@ -280,8 +281,7 @@ class DynamicGaussians(Model4D):
         max_gaussians : int, default 200000
         """
         times = scene.unique_times
-        if len(times) < 2:
-            raise ValueError(f"dynamic3d needs a scene with >= 2 times; got {len(times)}")
+        cls.check_scene(scene)
         if not 0 < first_fraction < 1:
             raise ValueError(f"first_fraction must be in (0, 1); got {first_fraction}")
         n_first = max(int(first_fraction * iters), 1)

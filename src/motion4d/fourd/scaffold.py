@@ -229,6 +229,7 @@ class ScaffoldModel(Model4D):
     """
 
     model_type = "scaffold"
+    min_times = 2
 
     def __init__(self, gaussians, ref_index, scaffold, meta=None) -> None:
         self.gaussians = gaussians
@@ -357,8 +358,7 @@ class ScaffoldModel(Model4D):
         from motion4d.geometry.rotations import matrix_to_quat
 
         times = scene.unique_times
-        if len(times) < 2:
-            raise ValueError(f"scaffold needs a scene with >= 2 times; got {len(times)}")
+        cls.check_scene(scene)
         traj, pixels, track_views = lift_tracks(scene)
         sel = farthest_point_sampling(traj[0], min(num_nodes, traj.shape[1]), rng=seed)
         traj, pixels, track_views = traj[:, sel], pixels[:, sel], track_views[sel]
