@@ -103,7 +103,15 @@ def lift_tracks(
         sel = sel[np.argsort(scene.times[sel])]
         if len(sel) != len(times) or not np.allclose(scene.times[sel], times):
             continue
-        tracks = track_klt(scene.images[sel], max_features=max_corners)
+        # dense, weak corners re-detected every frame: small images of smooth textures
+        # give the default detector (7 px apart, every 5 frames) a few dozen tracks
+        tracks = track_klt(
+            scene.images[sel],
+            max_features=max_corners,
+            min_distance=3.0,
+            quality_level=0.001,
+            detect_interval=1,
+        )
         # KLT positions are array indices; the camera model puts pixel centres at +0.5
         px = tracks.points.astype(np.float64) + 0.5
         seen = np.isfinite(px).all(axis=2)
