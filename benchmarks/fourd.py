@@ -109,6 +109,8 @@ def fit_variant(train, init, background, reset_every, prune_large, iters, budget
         start = initial_points(train, method=init, num=num, rng=seed)
         g, source = Gaussians.from_points(start.points, start.colors, rng=seed), start.source
     n0 = len(g)
+    init_s = time.perf_counter() - t0
+    t0 = time.perf_counter()  # the budget is for the fit; the start is timed apart
     done = [0]
 
     def cb(step, info):
@@ -123,7 +125,7 @@ def fit_variant(train, init, background, reset_every, prune_large, iters, budget
             g.params[k] = g.params[k].detach()
     elapsed = time.perf_counter() - t0
     meta = {"background": list(cfg.background), "times": [0.0]}
-    return StaticModel(g, meta), done[0], elapsed, source, n0
+    return StaticModel(g, meta), done[0], elapsed, f"{source} ({init_s:.0f} s)", n0
 
 
 def spheres(args):
