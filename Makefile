@@ -54,6 +54,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/sfm.py --data $(DATA) --synthetic | tee bench_out/sfm.md
 	$(BIN)/python benchmarks/compress.py --data $(DATA) | tee bench_out/compress.md
 	$(BIN)/python benchmarks/retrieval.py --data $(DATA) | tee bench_out/retrieval.md
+	$(BIN)/python benchmarks/fourd.py --suite mujoco --data $(DATA)/fourd | tee bench_out/fourd_mujoco.md
+	$(BIN)/python benchmarks/fourd_dynamic.py --views 8 --iters 500 --num-init 4000 --max-gaussians 15000 --models static,dynamic3d,gauss4d,scaffold --monocular rigid | tee bench_out/fourd_dynamic.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -32,9 +32,11 @@ from motion4d.io.labels import (
     read_label_map,
     write_label_map,
 )
+from motion4d.io.panoptic import read_panoptic, read_panoptic_points
 from motion4d.io.ply import (
     GaussianPly,
     read_gaussian_ply,
+    read_ply_vertices,
     read_point_ply,
     write_gaussian_ply,
     write_point_ply,
@@ -50,6 +52,8 @@ from motion4d.io.scene import (
     SceneSplit,
     find_transforms,
     load_split_images,
+    read_rgba,
+    read_scene_points,
     read_transforms,
     write_transforms,
 )
@@ -88,9 +92,14 @@ __all__ = [
     "read_kitti_flow",
     "read_label_map",
     "read_middlebury_cameras",
+    "read_panoptic",
+    "read_panoptic_points",
     "read_pfm",
+    "read_ply_vertices",
     "read_point_ply",
     "read_poses",
+    "read_rgba",
+    "read_scene_points",
     "read_strecha_cameras",
     "read_trajectories",
     "read_transforms",

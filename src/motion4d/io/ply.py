@@ -27,6 +27,7 @@ from motion4d.io.atomic import atomic_path
 __all__ = [
     "GaussianPly",
     "read_gaussian_ply",
+    "read_ply_vertices",
     "read_point_ply",
     "write_gaussian_ply",
     "write_point_ply",
@@ -153,8 +154,16 @@ def write_gaussian_ply(path: str | os.PathLike[str], gaussians: GaussianPly) -> 
         tmp.write_bytes(header.encode("ascii") + np.ascontiguousarray(cols).tobytes())
 
 
-def _read_vertex_table(path: str | os.PathLike[str]) -> tuple[Path, dict[str, np.ndarray], int]:
-    """Parse a PLY file's first element (``vertex``): (path, column by name, count)."""
+def read_ply_vertices(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """The ``vertex`` element of a PLY file (binary little/big endian or ASCII) by property.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ValueError
+        If it is not a PLY file, has list properties, or its body is truncated.
+    """
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"no such PLY file: {str(p)!r}")
@@ -222,7 +231,7 @@ def _read_vertex_table(path: str | os.PathLike[str]) -> tuple[Path, dict[str, np
             )
         rec = np.frombuffer(body, dtype=dtype, count=n)
         table = {nm: rec[nm] for nm in names}
-    return p, table, n
+    return table
 
 
 def read_gaussian_ply(path: str | os.PathLike[str]) -> GaussianPly:
@@ -235,8 +244,10 @@ def read_gaussian_ply(path: str | os.PathLike[str]) -> GaussianPly:
     ValueError
         If it is not a PLY file, lacks a required property, or its body is truncated.
     """
-    p, table, n = _read_vertex_table(path)
+    p = Path(path)
+    table = read_ply_vertices(p)
     names = list(table)
+    n = len(next(iter(table.values()))) if table else 0
     rest_names = sorted(
         (nm for nm in names if nm.startswith("f_rest_")),
         key=lambda s: int(s[7:]) if s[7:].isdigit() else -1,
@@ -332,7 +343,8 @@ def read_point_ply(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray
     ValueError
         If it is not a PLY file, lacks ``x y z``, is truncated or holds non-finite points.
     """
-    p, table, _ = _read_vertex_table(path)
+    p = Path(path)
+    table = read_ply_vertices(p)
     missing = [k for k in "xyz" if k not in table]
     if missing:
         raise ValueError(f"{str(p)!r}: PLY is missing the properties {', '.join(missing)}")
