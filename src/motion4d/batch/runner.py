@@ -64,11 +64,18 @@ for _name, _pipe, _summary in (
         Pipeline("segment-tracks", "stdout:segments.json", ("--format", "json")),
         "trajectory segmentation of each tracks file",
     ),
+    ("sfm", Pipeline("sfm", "dir"), "cameras and sparse points of each video or photo folder"),
     ("fit4d", Pipeline("fit4d", "dir"), "a 4D model of each scene folder"),
+    ("stabilize", Pipeline("stabilize", "file:stabilized.mp4"), "each video stabilized"),
     (
         "eval-flow",
         Pipeline("eval-flow", "stdout:metrics.json", ("--json",)),
         "flow metrics of each prediction (give the ground truth in --args)",
+    ),
+    (
+        "eval-poses",
+        Pipeline("eval-poses", "stdout:poses.json", ("--json",)),
+        "pose AUC / ATE of each reconstruction (give the ground truth in --args)",
     ),
 ):
     PIPELINES.register(_name, _pipe, summary=_summary)
