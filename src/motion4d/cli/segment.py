@@ -129,31 +129,51 @@ def segment_command(
     if max_side < 8:
         raise UserError(f"--max-side must be >= 8; got {max_side}")
 
-    from motion4d.io import VideoWriter, encode_label_map, write_label_map
+    from motion4d.io import VideoWriter, encode_label_map, resize_images, write_label_map
 
+    # Two streaming passes: the segmentation holds the frames at their working size only
+    # (`max_side`), the write pass decodes the video again and upsamples one label map at a
+    # time, so memory does not grow with the frame size.
     reader = open_video(video, start, num_frames)
-    frames = list(progress_iter(reader, description="read", total=reader.frame_count))
-    if len(frames) < 2:
-        raise UserError(
-            f"{describe_range(video, start, num_frames)} has {len(frames)} frame(s); "
-            "segmentation needs at least 2"
+    count = 0
+
+    def counted():
+        nonlocal count
+        for frame in progress_iter(reader, description="read", total=reader.frame_count):
+            count += 1
+            yield frame
+
+    try:
+        result = segment_video(
+            counted(),
+            method=name,
+            num_layers=layers,
+            flow_method=flow_method,
+            max_side=max_side,
+            full_resolution=False,
+            progress=lambda it: progress_iter(it, description="flow", total=count - 1),
         )
-    result = segment_video(
-        frames,
-        method=name,
-        num_layers=layers,
-        flow_method=flow_method,
-        max_side=max_side,
-        progress=lambda it: progress_iter(it, description="flow", total=len(frames) - 1),
-    )
+    except ValueError:
+        if count < 2:
+            raise UserError(
+                f"{describe_range(video, start, num_frames)} has {count} frame(s); "
+                "segmentation needs at least 2"
+            ) from None
+        raise
     labels = result.labels
     encode_label_map(labels)  # fails before anything is written when the layers do not fit
     output.mkdir(exist_ok=True)
+    written = 0
     with VideoWriter(output / "overlay.mp4", fps=reader.fps) as writer:
-        for t in progress_iter(range(len(frames)), description="write", total=len(frames)):
-            write_label_map(output / f"labels_{t:05d}.png", labels[t])
-            writer.write(overlay_labels(frames[t], labels[t]))
+        frames = open_video(video, start, num_frames)
+        for t, frame in enumerate(progress_iter(frames, description="write", total=count)):
+            full = resize_images(labels[t][None], frame.shape[:2], nearest=True)[0]
+            write_label_map(output / f"labels_{t:05d}.png", full)
+            writer.write(overlay_labels(frame, full))
+            written += 1
+    if written != count:
+        raise UserError(f"{video!r} gave {written} frames on the second read, {count} first")
     typer.echo(
-        f"wrote {len(frames)} label maps ({result.num_layers} layers, method {name}) and "
+        f"wrote {count} label maps ({result.num_layers} layers, method {name}) and "
         f"overlay.mp4 to {output}"
     )

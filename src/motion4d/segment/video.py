@@ -97,6 +97,7 @@ class VideoSegmentation:
     Attributes
     ----------
     labels : ndarray of shape (T, H, W), int32
+        At the frames' size, or at the working size when asked (`segment_video`).
         0 = background, 1..K-1 = objects, -1 = unlabelled.
     flows : ndarray of shape (T-1, H, W, 2), float32
         Flow from each frame to the next, at the working resolution.
@@ -193,22 +194,32 @@ VIDEO_METHODS.register(
 )
 
 
-def _check_frames(frames: Iterable[np.ndarray] | np.ndarray) -> np.ndarray:
-    arr = frames if isinstance(frames, np.ndarray) else list(frames)
-    if len(arr) < 2:
-        raise ValueError(f"frames must hold at least 2 frames; got {len(arr)}")
+def _check_frames(
+    frames: Iterable[np.ndarray] | np.ndarray, max_side: int | None
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """Validate the frames and shrink each to the working size as it arrives.
+
+    Returns the (T, hs, ws, 3) float32 working frames and the input size (h, w): only one
+    full-size frame is held at a time, so a long or large video costs its working size.
+    """
     out = []
-    for t, frame in enumerate(arr):
+    size = None
+    for t, frame in enumerate(frames):
         img = check_image(frame, f"frames[{t}]", min_size=8)
         if img.ndim == 2:
             img = np.repeat(img[..., None], 3, axis=2)
-        if out and img.shape != out[0].shape:
+        if size is None:
+            size = img.shape[:2]
+            work = fit_size(size[0], size[1], max_side)
+        elif img.shape[:2] != size:
             raise ValueError(
-                f"frames change size: frames[0] is {out[0].shape[1]}x{out[0].shape[0]}, "
+                f"frames change size: frames[0] is {size[1]}x{size[0]}, "
                 f"frames[{t}] is {img.shape[1]}x{img.shape[0]}"
             )
-        out.append(img)
-    return np.stack(out)
+        out.append(resize_images(img[None], work)[0])
+    if len(out) < 2:
+        raise ValueError(f"frames must hold at least 2 frames; got {len(out)}")
+    return np.stack(out), size
 
 
 def segment_video(
@@ -222,6 +233,7 @@ def segment_video(
     flow_max_side: int | None = 320,
     rng: int | np.random.Generator | None = 0,
     progress: Callable[[Iterable], Iterable] | None = None,
+    full_resolution: bool = True,
     **options: object,
 ) -> VideoSegmentation:
     """Assign every pixel of a video to a moving layer.
@@ -249,6 +261,10 @@ def segment_video(
     rng : int or numpy.random.Generator, optional
     progress : callable, optional
         Wraps the iterable of frame pairs whose flow is estimated (a progress bar).
+    full_resolution : bool, default True
+        Return the labels at the frames' size; False returns them at the working size
+        (`max_side`), for callers that stream the output and upsample one frame at a time
+        (the CLI does: a long 4K video then never holds full-size label maps).
     **options
         Keyword options of the chosen method.
 
@@ -265,9 +281,8 @@ def segment_video(
     start = time.perf_counter()
     spec = VIDEO_METHODS.get(method)
     name = spec.name
-    video = _check_frames(frames)
-    nt, h, w = video.shape[:3]
-    hs, ws = fit_size(h, w, max_side)
+    work, (h, w) = _check_frames(frames, max_side)
+    nt, hs, ws = work.shape[:3]
     if num_layers is not None:
         # at most one layer per 12 x 12 pixels of the working frame
         num_layers = check_int(num_layers, "num_layers", minimum=1, maximum=max(1, hs * ws // 144))
@@ -276,7 +291,6 @@ def segment_video(
         if fl.shape != (nt - 1, h, w, 2):
             raise ValueError(f"flows must have shape {(nt - 1, h, w, 2)}; got {fl.shape}")
         fl = np.stack([check_flow(f, "flows") for f in fl])
-    work = resize_images(video, (hs, ws))
     if flows is not None:
         fl = resize_images(np.nan_to_num(fl), (hs, ws)) * np.array([ws / w, hs / h], np.float32)
     elif spec.meta["needs_flow"]:
@@ -293,7 +307,9 @@ def segment_video(
     if num_layers is not None:
         raw = select_objects(raw, motion, num_layers)
     labels = name_layers(raw)
-    labels = resize_images(labels, (h, w), nearest=True).astype(np.int32)
+    if full_resolution:
+        labels = resize_images(labels, (h, w), nearest=True)
+    labels = labels.astype(np.int32)
     seconds = time.perf_counter() - start
     message = "" if (labels >= 0).any() else "no pixel could be assigned to a layer"
     return VideoSegmentation(labels, fl.astype(np.float32), name, seconds, message)
