@@ -448,7 +448,10 @@ def load_index(path: str | os.PathLike[str]) -> VideoIndex:
     if not zipfile.is_zipfile(path):
         raise ValueError(f"{name!r} is not a readable motion4d index (not an .npz archive)")
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with (
+            open(path, "rb") as fh,
+            np.load(fh, allow_pickle=False) as data,
+        ):
             header = json.loads(bytes(data["header"]).decode())
             if header.get("format") != "motion4d-video-index":
                 raise ValueError(f"{name!r} is not a motion4d video index")

@@ -34,7 +34,10 @@ def load_matches(path: Path) -> tuple[np.ndarray, np.ndarray]:
     suffix = path.suffix.lower()
     if suffix == ".npz":
         try:
-            with np.load(path, allow_pickle=False) as data:
+            with (
+                open(path, "rb") as fh,
+                np.load(fh, allow_pickle=False) as data,
+            ):
                 if "src" not in data or "dst" not in data:
                     raise UserError(
                         f"MATCHES .npz must hold arrays 'src' and 'dst'; got {sorted(data.files)}"

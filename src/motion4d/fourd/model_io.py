@@ -59,7 +59,10 @@ def _open(path: str | os.PathLike[str]) -> tuple[Path, dict[str, np.ndarray]]:
     if not p.is_file():
         raise FileNotFoundError(f"no such model file: {str(p)!r}")
     try:
-        with np.load(p, allow_pickle=False) as z:
+        with (
+            open(p, "rb") as fh,
+            np.load(fh, allow_pickle=False) as z,
+        ):
             data = {k: z[k] for k in z.files}
     except (ValueError, OSError, zipfile.BadZipFile, EOFError) as err:
         msg = str(err).splitlines()[0] if str(err) else type(err).__name__

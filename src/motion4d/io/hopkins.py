@@ -141,6 +141,8 @@ def read_hopkins(
         xy = x
     if not np.isfinite(xy).all():
         raise ValueError(f"{str(p)!r}: {var!r} contains NaN or infinite points")
+    if np.abs(xy).max() > np.finfo(np.float32).max:
+        raise ValueError(f"{str(p)!r}: {var!r} holds points beyond the float32 range")
     points = xy.transpose(2, 1, 0)  # (F, P, 2)
     tracks = Tracks(points.astype(np.float32), np.ones(points.shape[:2], dtype=bool))
     labels = None

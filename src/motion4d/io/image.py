@@ -10,7 +10,14 @@ import numpy as np
 from motion4d._validate import check_image
 from motion4d.io.atomic import atomic_path
 
-__all__ = ["IMAGE_EXTENSIONS", "fit_size", "read_image", "resize_images", "write_image"]
+__all__ = [
+    "IMAGE_EXTENSIONS",
+    "fit_size",
+    "image_size",
+    "read_image",
+    "resize_images",
+    "write_image",
+]
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp")
 
@@ -81,6 +88,28 @@ def write_image(path: str | os.PathLike[str], image: np.ndarray) -> None:
     with atomic_path(path) as tmp:
         if not cv2.imwrite(str(tmp), arr):
             raise OSError(f"could not write image {str(path)!r}")
+
+
+def image_size(path: str | os.PathLike[str]) -> tuple[int, int]:
+    """``(width, height)`` of an image file, read from the decoded image.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file is missing or empty.
+    ValueError
+        If it is not a readable image.
+    """
+    import cv2
+
+    p = Path(path)
+    data = np.fromfile(p, dtype=np.uint8) if p.is_file() else None
+    if data is None or data.size == 0:
+        raise FileNotFoundError(f"image file not found: {str(p)!r}")
+    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise ValueError(f"{str(p)!r} is not a readable image")
+    return int(img.shape[1]), int(img.shape[0])
 
 
 def fit_size(height: int, width: int, max_side: int | None) -> tuple[int, int]:

@@ -125,7 +125,10 @@ def read_panoptic_points(folder: str | os.PathLike[str]) -> tuple[np.ndarray, np
     if not q.is_file():
         return None
     try:
-        with np.load(q, allow_pickle=False) as z:
+        with (
+            open(q, "rb") as fh,
+            np.load(fh, allow_pickle=False) as z,
+        ):
             arr = np.asarray(z["data"], dtype=np.float64)
     except (ValueError, OSError, KeyError) as err:
         raise ValueError(f"{str(q)!r} is not a readable point cloud ({err})") from None

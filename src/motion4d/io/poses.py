@@ -147,9 +147,9 @@ def read_middlebury_cameras(path: str | os.PathLike[str]) -> dict[str, Camera]:
 
 def _image_size_near(image: Path, k: np.ndarray) -> tuple[int, int]:
     if image.is_file():
-        from motion4d.io.scene import _image_size
+        from motion4d.io.image import image_size
 
-        return _image_size(image)
+        return image_size(image)
     return max(1, round(2 * k[0, 2])), max(1, round(2 * k[1, 2]))
 
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from motion4d.geometry.camera import camera_from_c2w, camera_to_c2w
 from motion4d.io.atomic import atomic_path
+from motion4d.io.image import image_size
 from motion4d.types import Camera
 
 __all__ = [
@@ -130,18 +131,6 @@ def _number(value: object, what: str) -> float:
     if not math.isfinite(v):
         raise ValueError(f"{what} must be finite; got {value!r}")
     return v
-
-
-def _image_size(path: Path) -> tuple[int, int]:
-    import cv2
-
-    data = np.fromfile(path, dtype=np.uint8) if path.is_file() else None
-    if data is None or data.size == 0:
-        raise FileNotFoundError(f"image file not found: {str(path)!r}")
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise ValueError(f"{str(path)!r} is not a readable image")
-    return int(img.shape[1]), int(img.shape[0])
 
 
 def safe_path(root: Path, rel: str, where: str) -> Path:
@@ -302,7 +291,7 @@ def read_transforms(
         elif size0 is not None:
             fsize = size0  # one size per split; load_split_images checks every image
         elif image_path.is_file():
-            fsize = _image_size(image_path)
+            fsize = image_size(image_path)
         else:
             fb = _fallback_size(p, size)
             if fb is None:

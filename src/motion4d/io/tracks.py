@@ -103,7 +103,10 @@ def load_tracks(
     if not p.is_file():
         raise FileNotFoundError(f"tracks file not found: {str(p)!r}")
     try:
-        with np.load(str(p), allow_pickle=False) as npz:
+        with (
+            open(str(p), "rb") as fh,
+            np.load(fh, allow_pickle=False) as npz,
+        ):
             files = set(npz.files)
             points = np.asarray(npz["points"]) if "points" in files else None
             visible = np.asarray(npz["visible"]) if "visible" in files else None

@@ -136,7 +136,10 @@ def _tracks_files(run_dir: Path) -> list[Path]:
     out = []
     for p in sorted(run_dir.rglob("*.npz")):
         try:
-            with np.load(p, allow_pickle=False) as z:
+            with (
+                open(p, "rb") as fh,
+                np.load(fh, allow_pickle=False) as z,
+            ):
                 if "points" in z.files and z["points"].ndim == 3 and z["points"].shape[2] == 2:
                     out.append(p)
         except (OSError, ValueError):
@@ -237,7 +240,10 @@ def fourd_section(run_dir: Path) -> list[str]:
 
     parts = []
     for path in sorted(run_dir.rglob("trajectories.npz")):
-        with np.load(path, allow_pickle=False) as z:
+        with (
+            open(path, "rb") as fh,
+            np.load(fh, allow_pickle=False) as z,
+        ):
             if "means" not in z.files:
                 continue
             means = np.asarray(z["means"], np.float64)

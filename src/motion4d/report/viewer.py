@@ -71,7 +71,10 @@ def load_scene_points(path: str | os.PathLike[str]) -> ScenePoints:
             f"nothing to view in {str(p)!r}: give a fit4d output folder (with "
             "trajectories.npz) or a Gaussian PLY file"
         )
-    with np.load(traj, allow_pickle=False) as z:
+    with (
+        open(traj, "rb") as fh,
+        np.load(fh, allow_pickle=False) as z,
+    ):
         if "means" not in z.files:
             raise ValueError(f"{str(traj)!r} has no 'means' array")
         means = np.asarray(z["means"], np.float64)
