@@ -105,3 +105,6 @@ __all__ = [
     "triangulate_views",
     "write_model_file",
 ]
+
+# the radiance / scene-flow fields (motion4d.fields) register their models here
+import motion4d.fields  # noqa: E402, F401

@@ -1,0 +1,164 @@
+"""Space-time radiance fields (kplanes, nsff) beside the Gaussian 4D models.
+
+The scenes, splits and fitting set-up of `benchmarks/fourd_dynamic.py`: each scene of
+`motion4d.synth.dynamic_scene` rendered with `--views` training cameras at `--frames`
+times (ground-truth depth given to every model), held-out camera at every training and
+mid-point time ("new view") and the training cameras at the mid-point times ("new
+time"). Reported per model: PSNR / SSIM, fit seconds, render frames per second at 64 px,
+load average; for ``nsff`` the end-point error of its rendered 2D flow (`NSFF.render_flow`)
+on the held-out camera's consecutive frames against the ground-truth flow, beside
+motion4d's own ``variational`` optical flow on the same (ground-truth) image pairs; and
+the median 3D trajectory error of the particles for the models that have
+correspondence (not ``kplanes``, whose particles are per-time surface samples).
+
+Usage::
+
+    python benchmarks/fields.py [--scenes rigid] [--models kplanes,nsff,gauss4d]
+        [--size 64] [--iters 500] [--monocular rigid]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from motion4d.flow import estimate_flow
+from motion4d.fourd.data import SceneData, scale_camera
+from motion4d.fourd.metrics import psnr, ssim_metric
+from motion4d.fourd.model import MODELS
+from motion4d.geometry.motion_fields import Particles, trajectory_error
+from motion4d.synth.dynamic_scene import make_dynamic_scene
+
+import torch  # isort: skip
+
+
+def scene_data(sc) -> SceneData:
+    """Training split of a synthetic scene, with depth."""
+    tr = sc.train
+    return SceneData(
+        np.stack([f.image for f in tr]),
+        tuple(f.camera for f in tr),
+        np.array([f.time for f in tr]),
+        views=np.array([f.view for f in tr]),
+        depths=np.stack([f.depth for f in tr]),
+        name=sc.name,
+    )
+
+
+def flow_pairs(sc):
+    """Consecutive held-out-camera frames with ground-truth flow."""
+    hv = sorted((f for f in sc.test if "/hv" in f.file_path), key=lambda f: (f.view, f.time))
+    return [(a, b) for a, b in zip(hv[:-1], hv[1:], strict=True) if a.view == b.view]
+
+
+def evaluate(model, sc, model_name: str) -> dict:
+    """Held-out PSNR / SSIM per part, fps, flow EPE (nsff), trajectory error."""
+    parts: dict[str, list] = {"new view": [], "new time": []}
+    ss = []
+    with torch.no_grad():
+        for fr in sc.test:
+            img = model.render(fr.camera, fr.time).color.clamp(0, 1).numpy()
+            key = "new view" if "/hv" in fr.file_path else "new time"
+            parts[key].append(psnr(img, fr.image))
+            ss.append(ssim_metric(img, fr.image))
+        cam = scale_camera(sc.test[0].camera, 64, 64)
+        t0 = time.perf_counter()
+        for t in np.linspace(0, 1, 3):
+            model.render(cam, float(t))
+        fps = 3 / (time.perf_counter() - t0)
+    out = {
+        "psnr": float(np.mean(parts["new view"] + parts["new time"])),
+        "ssim": float(np.mean(ss)),
+        "view": float(np.mean(parts["new view"])),
+        "time": float(np.mean(parts["new time"])),
+        "fps": fps,
+        "epe": float("nan"),
+        "traj_pct": float("nan"),
+    }
+    if model_name == "nsff":
+        epes = []
+        for a, b in flow_pairs(sc):
+            fl = model.render_flow(a.camera, a.time, b.camera, b.time)
+            epes.append(float(np.linalg.norm(fl - a.flow, axis=-1).mean()))
+        out["epe"] = float(np.mean(epes))
+    if model_name not in ("kplanes", "static"):
+        est, times = model.trajectories(sc.track_times)
+        err = trajectory_error(Particles(times, est), Particles(sc.track_times, sc.track_points))
+        pts = sc.track_points.reshape(-1, 3)
+        out["traj_pct"] = 100 * float(np.median(err)) / float(np.linalg.norm(np.ptp(pts, 0)))
+    return out
+
+
+def variational_epe(sc) -> float:
+    """EPE of motion4d's variational flow on the held-out camera's ground-truth frames."""
+    e = []
+    for a, b in flow_pairs(sc):
+        fl = estimate_flow(a.image, b.image, method="variational")
+        e.append(float(np.linalg.norm(fl - a.flow, axis=-1).mean()))
+    return float(np.mean(e))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", default="rigid")
+    parser.add_argument("--models", default="kplanes,nsff,gauss4d")
+    parser.add_argument("--size", type=int, default=64)
+    parser.add_argument("--views", type=int, default=4)
+    parser.add_argument("--frames", type=int, default=5)
+    parser.add_argument("--iters", type=int, default=500)
+    parser.add_argument("--num-init", type=int, default=4000)
+    parser.add_argument("--max-gaussians", type=int, default=20000)
+    parser.add_argument("--monocular", default="", help="scenes to repeat with one camera")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    print(
+        f"size {args.size} px, {args.views} views, {args.frames} training times, "
+        f"iters {args.iters}, cpu count {os.cpu_count()}, torch threads {torch.get_num_threads()}"
+    )
+    print(
+        "\n| scene | views | model | fit s | load | PSNR dB | new view dB | new time dB "
+        "| SSIM | flow EPE px | variational EPE px | traj. % extent | fps 64 px |"
+    )
+    print("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    runs = [(s, args.views) for s in args.scenes.split(",") if s]
+    runs += [(s, 1) for s in args.monocular.split(",") if s]
+    for name, views in runs:
+        sc = make_dynamic_scene(
+            name,
+            views=views,
+            frames=args.frames,
+            size=args.size,
+            test_views=1,
+            test_height=1.6,
+            rng=args.seed,
+        )
+        data = scene_data(sc)
+        var_epe = variational_epe(sc)
+        for model_name in args.models.split(","):
+            cls = MODELS.get(model_name).function
+            opts: dict = {"init": "depth", "num_init": args.num_init}
+            if model_name not in ("kplanes", "nsff"):
+                opts["max_gaussians"] = args.max_gaussians
+            load0 = os.getloadavg()[0]
+            t0 = time.perf_counter()
+            try:
+                model = cls.fit(data, iters=args.iters, seed=args.seed, **opts)
+            except Exception as err:  # report the failure, keep measuring the others
+                print(f"| {name} | {views} | {model_name} | failed: {err} |", flush=True)
+                continue
+            fit_s = time.perf_counter() - t0
+            load1 = os.getloadavg()[0]
+            r = evaluate(model, sc, model_name)
+            print(
+                f"| {name} | {views} | {model_name} | {fit_s:.0f} | {load0:.0f}-{load1:.0f} "
+                f"| {r['psnr']:.2f} | {r['view']:.2f} | {r['time']:.2f} | {r['ssim']:.3f} "
+                f"| {r['epe']:.3f} | {var_epe:.3f} | {r['traj_pct']:.2f} | {r['fps']:.2f} |",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()

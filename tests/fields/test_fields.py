@@ -1,0 +1,167 @@
+"""Space-time radiance fields (kplanes) and neural scene flow fields (nsff)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from motion4d.fields import (  # noqa: E402
+    NSFF,
+    FeaturePlanes,
+    KPlanes,
+    SceneBox,
+    camera_rays,
+    composite,
+    plane_tv,
+    time_smoothness,
+)
+from motion4d.fourd import MODELS, load_model  # noqa: E402
+from motion4d.fourd.data import SceneData  # noqa: E402
+from motion4d.fourd.metrics import psnr  # noqa: E402
+from motion4d.synth.dynamic_scene import make_dynamic_scene  # noqa: E402
+
+TINY = dict(rays=256, n_near=2, n_core=32, n_far=8, resolutions=(16, 32), occ_warmup=60)
+
+
+def _data(sc) -> SceneData:
+    tr = sc.train
+    return SceneData(
+        np.stack([f.image for f in tr]),
+        tuple(f.camera for f in tr),
+        np.array([f.time for f in tr]),
+        views=np.array([f.view for f in tr]),
+        depths=np.stack([f.depth for f in tr]),
+        name=sc.name,
+    )
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    sc = make_dynamic_scene("rigid", views=3, frames=3, size=24, test_height=1.6, samples=1)
+    return sc, _data(sc)
+
+
+def test_registered():
+    assert MODELS.get("kplanes").function is KPlanes
+    assert MODELS.get("nsff").function is NSFF
+
+
+def test_time_planes_start_static_and_regularisers():
+    g = FeaturePlanes((8,), 4, 5)
+    x = torch.rand(50, 3) * 2 - 1
+    f0 = g(torch.cat([x, -torch.ones(50, 1)], 1))
+    f1 = g(torch.cat([x, torch.ones(50, 1)], 1))
+    assert torch.allclose(f0, f1)  # time planes are 1: no time dependence yet
+    lin = torch.linspace(0, 1, 6).view(1, 1, 6, 1).expand(1, 2, 6, 4).clone()
+    assert float(time_smoothness([lin])) < 1e-12  # linear in t: no second difference
+    bump = lin.clone()
+    bump[:, :, 3] += 1.0
+    assert float(time_smoothness([bump])) > 0.1
+    assert float(plane_tv([torch.ones(1, 2, 5, 5)])) == 0.0
+    assert float(plane_tv([torch.rand(1, 2, 5, 5)])) > 0.0
+
+
+def test_contraction_and_compositing():
+    box = SceneBox((0.0, 0.0, 0.0), 2.0, 0.1, 50.0)
+    near = torch.tensor([[1.0, 0.0, 0.0]])
+    assert torch.allclose(box.contract(near), near / 4)
+    far = torch.tensor([[1e4, -1e4, 3e3]])
+    assert float(torch.linalg.vector_norm(box.contract(far))) < 1.0 + 1e-6
+    sigma = torch.tensor([[0.0, 5.0, 5.0, 0.0]])
+    w, alpha, left = composite(sigma, torch.full((1, 4), 0.2))
+    assert torch.allclose(w.sum(1) + left, torch.ones(1), atol=1e-5)
+    assert float(w[0, 0]) == 0.0 and float(w[0, 1]) > float(w[0, 2])
+
+
+def test_rays_have_unit_camera_depth(tiny):
+    sc, data = tiny
+    cam = data.cameras[0]
+    o, d = camera_rays(cam)
+    z = d @ torch.as_tensor(cam.R[2], dtype=torch.float32)
+    assert torch.allclose(z, torch.ones_like(z), atol=1e-5)
+    pts = (o + d * torch.as_tensor(data.depths[0].reshape(-1))[:, None]).numpy()
+    cz = pts @ cam.R.T + cam.t
+    assert np.allclose(cz[:, 2], data.depths[0].reshape(-1), rtol=1e-4)
+
+
+@pytest.fixture(scope="module")
+def fitted(tiny):
+    _, data = tiny
+    return KPlanes.fit(data, iters=150, seed=0, **TINY)
+
+
+def test_kplanes_beats_constant_colour_on_held_out_views(tiny, fitted):
+    sc, data = tiny
+    mean = data.images.mean(axis=(0, 1, 2))
+    gains = []
+    with torch.no_grad():
+        for fr in sc.test:
+            img = fitted.render(fr.camera, fr.time).color.clamp(0, 1).numpy()
+            gains.append(psnr(img, fr.image) - psnr(np.broadcast_to(mean, img.shape), fr.image))
+    assert np.mean(gains) > 3.0
+
+
+def test_kplanes_save_load_particles(fitted, tmp_path):
+    path = tmp_path / "m.npz"
+    fitted.save(path)
+    back = load_model(path, "kplanes")
+    cam = fitted.ref_origins  # noqa: F841
+    a = fitted.render(_cam(fitted), 0.3).color
+    b = back.render(_cam(fitted), 0.3).color
+    assert torch.allclose(a, b)
+    means, times = back.trajectories()
+    assert means.shape[0] == len(times) == 3 and np.isfinite(means).all()
+    with pytest.raises(ValueError, match="time"):
+        back.render(_cam(fitted), 1.5)
+
+
+def _cam(model):
+    from motion4d.synth.dynamic_scene import make_dynamic_scene as mk
+
+    return mk("rigid", views=1, frames=1, size=16, samples=1).train[0].camera
+
+
+def test_bad_input(tiny):
+    _, data = tiny
+    with pytest.raises(ValueError, match="unknown kplanes option"):
+        KPlanes.fit(data, iters=1, bogus=1)
+    one = data.at_time(0.0)
+    with pytest.raises(ValueError, match="distinct times"):
+        NSFF.fit(one, iters=1)
+
+
+def test_nsff_rendered_flow_follows_a_known_scene_flow(tiny):
+    """A dynamic branch whose scene flow is a constant translation: the rendered 2D flow
+    of the opaque content is the projection of that translation."""
+    sc, data = tiny
+    model = NSFF.fit(data, iters=2, seed=0, **TINY)
+    shift = torch.tensor([0.3, -0.2, 0.1])
+    mlp = model.dynamic_field.mlp[-1]
+    with torch.no_grad():
+        mlp.weight[4:10] = 0.0
+        mlp.bias[4:7] = shift / (0.1 * model.box.radius)
+        mlp.bias[7:10] = -shift / (0.1 * model.box.radius)
+        mlp.weight[0] = 0.0
+        mlp.bias[0] = 5.0  # dense dynamic content everywhere: it sits at the near plane
+    model.static_field.mlp[-1].bias.data[0] = -30.0
+    cam = data.cameras[0]
+    flow = model.render_flow(cam, 0.0, cam, 0.5)
+    r = model.render(cam, 0.0)
+    o, d = camera_rays(cam)
+    x = (o + d * r.depth.reshape(-1, 1)).numpy().astype(np.float64)
+    x2 = x + shift.numpy()
+    uv = x2 @ cam.R.T + cam.t
+    uv = (uv @ cam.K.T)[:, :2] / (uv @ cam.K.T)[:, 2:]
+    ys, xs = np.mgrid[0 : cam.height, 0 : cam.width]
+    want = uv - np.stack([xs.ravel() + 0.5, ys.ravel() + 0.5], 1)
+    got = flow.reshape(-1, 2)
+    ok = r.alpha.reshape(-1).numpy() > 0.99
+    assert ok.mean() > 0.9
+    cos = (got[ok] * want[ok]).sum(1) / (
+        np.linalg.norm(got[ok], axis=1) * np.linalg.norm(want[ok], axis=1) + 1e-9
+    )
+    assert np.median(cos) > 0.99
+    back = model.render_flow(cam, 0.5, cam, 0.0)
+    assert np.median((back.reshape(-1, 2)[ok] * got[ok]).sum(1)) < 0  # backward flow opposes
