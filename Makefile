@@ -38,6 +38,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/raster.py | tee bench_out/raster.md
 	$(BIN)/python benchmarks/fourd.py | tee bench_out/fourd.md
 	$(BIN)/python benchmarks/fourd_dynamic.py --views 8 --iters 500 --num-init 4000 --max-gaussians 15000 --models static,dynamic3d,gauss4d,scaffold --monocular rigid | tee bench_out/fourd_dynamic.md
+	$(BIN)/python benchmarks/fields.py --scenes rigid --models kplanes,nsff,gauss4d --size 64 --iters 500 | tee bench_out/fields.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -20,6 +20,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import time
 
@@ -51,7 +52,7 @@ def scene_data(sc) -> SceneData:
 def flow_pairs(sc):
     """Consecutive held-out-camera frames with ground-truth flow."""
     hv = sorted((f for f in sc.test if "/hv" in f.file_path), key=lambda f: (f.view, f.time))
-    return [(a, b) for a, b in zip(hv[:-1], hv[1:], strict=True) if a.view == b.view]
+    return [(a, b) for a, b in itertools.pairwise(hv) if a.view == b.view]
 
 
 def evaluate(model, sc, model_name: str) -> dict:

@@ -22,7 +22,7 @@ from motion4d.fourd.data import SceneData  # noqa: E402
 from motion4d.fourd.metrics import psnr  # noqa: E402
 from motion4d.synth.dynamic_scene import make_dynamic_scene  # noqa: E402
 
-TINY = dict(rays=256, n_near=2, n_core=32, n_far=8, resolutions=(16, 32), occ_warmup=60)
+TINY = dict(rays=256, n_near=2, n_core=32, n_far=8, resolutions=(32, 64), occ_warmup=50, occ_every=50)
 
 
 def _data(sc) -> SceneData:

@@ -312,11 +312,11 @@ class FieldModel(Model4D):
             losses["depth"] = cfg.depth * (disp - 1.0 / d.clamp_min(1e-3))[ok].abs().mean()
             spacing = 2 * self.box.radius / cfg.n_core
             free = smp.t < (d[:, None] - 2 * spacing) * 0.98
-            losses["empty"] = cfg.empty * (alpha * free).sum(-1).mean()
-        else:
+            losses["empty"] = cfg.empty * (alpha * free)[:, :-1].sum(-1).mean()
+        else:  # rays showing the background colour: free up to the far sample
             bg = self.background_tensor()
             free = ((batch["rgb"] - bg).abs().max(-1).values < 0.02)[:, None]
-            losses["empty"] = cfg.empty * (alpha * free).sum(-1).mean()
+            losses["empty"] = cfg.empty * (alpha * free)[:, :-1].sum(-1).mean()
         alpha_d = 1.0 - torch.exp(-out["query"]["sigma_d"] * smp.delta)
         losses["static"] = cfg.static * alpha_d.sum(-1).mean()
         return losses

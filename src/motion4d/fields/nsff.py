@@ -55,7 +55,7 @@ NSFF_DEFAULTS = {
     "warp": 1.0,
     "disocclusion": 0.1,
     "cycle": 0.1,
-    "flow2d": 0.02,
+    "flow2d": 0.1,
     "flow_small": 0.01,
     "flow_smooth": 0.01,
     "flow_method": "fast",
@@ -179,8 +179,10 @@ class NSFF(FieldModel):
         )
         decay = 0.1 ** (step / max(iters, 1))
         size = float(max(self.meta["width"], self.meta["height"]))
-        ferr = ((uv - target).abs().sum(-1) * okf * (out["alpha"] > 0.5).float()).mean()
-        losses["flow2d"] = self.opt("flow2d") * decay * ferr / size * 100
+        # L1 pixel error as a fraction of the image size, capped (points behind camera j)
+        px = (uv - target).abs().sum(-1).clamp_max(0.25 * size)
+        ferr = (px * okf * (out["alpha"] > 0.5).float()).mean()
+        losses["flow2d"] = self.opt("flow2d") * decay * ferr / size
         losses["flow_small"] = (
             self.opt("flow_small")
             * ((f_fw.abs() + f_bw.abs()).sum(-1) * live).mean()

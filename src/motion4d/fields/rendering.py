@@ -8,7 +8,8 @@ feature planes, so unbounded backgrounds (a sky, distant walls) fit a bounded gr
 Samples along a ray (`sample_ray`): a few uniform samples from the near plane to the
 core sphere, uniform samples inside the core sphere (where the scene is) and samples
 linear in disparity from the core sphere to the far plane; stratified jitter while
-training. `OccupancyGrid` is the Instant-NGP [2]_ acceleration: a coarse boolean grid
+training; the last sample's interval is unbounded (NeRF's convention), so every ray ends
+opaque on the far background. `OccupancyGrid` is the Instant-NGP [2]_ acceleration: a coarse boolean grid
 over the contracted cube, refreshed from the field's density, marks the cells the field
 is evaluated in; samples in empty cells get zero density without a field query.
 
@@ -145,6 +146,9 @@ def sample_ray(
     t, _ = torch.sort(t, dim=1)
     edges = torch.cat([t[:, :1], 0.5 * (t[:, 1:] + t[:, :-1]), t[:, -1:]], dim=1)
     delta = (edges[:, 1:] - edges[:, :-1]) * a.sqrt()[:, None]
+    # the last sample stands for everything beyond it (NeRF's delta_N = 1e10): what a
+    # ray reaches at the far end is opaque, so unseen background gets the far colour
+    delta = torch.cat([delta[:, :-1], torch.full_like(delta[:, -1:], 1e10)], dim=1)
     points = origins[:, None, :] + t[..., None] * dirs[:, None, :]
     return RaySamples(t, delta, points)
 
@@ -187,7 +191,8 @@ class OccupancyGrid:
         """Allow only the cells holding contracted points `coords` (N, 3), dilated.
 
         Used with depth: the surfaces seen at any time bound where the field can be
-        non-empty (the cells in front of them are free space).
+        non-empty inside the core sphere (the cells in front of them are free space);
+        cells outside the core stay allowed.
         """
         n = self.resolution
         idx = ((coords + 1.0) * 0.5 * n).long().clamp(0, n - 1)
@@ -197,7 +202,11 @@ class OccupancyGrid:
             m = mask[None, None].float()
             m = torch.nn.functional.max_pool3d(m, 2 * dilate + 1, stride=1, padding=dilate)
             mask = m[0, 0] > 0
-        self.allowed = mask
+        # outside the core sphere (contracted radius 1/2) unseen background is likely:
+        # there the cells stay free for the density to decide
+        c = (torch.arange(n, dtype=torch.float32) + 0.5) / n * 2 - 1
+        r = torch.sqrt(c[:, None, None] ** 2 + c[None, :, None] ** 2 + c[None, None, :] ** 2)
+        self.allowed = mask | (r > 0.5)
 
     def cell_points(self, fraction: float = 1.0) -> tuple[Tensor, Tensor]:
         """Jittered contracted centres of (a random `fraction` of) the cells, and their indices."""
