@@ -99,8 +99,11 @@ def fit_variant(train, init, background, reset_every, prune_large, iters, budget
     t0 = time.perf_counter()
     if init == "box":
         g, source = _box_start(train, num, seed), "box"
-    elif init == "auto-nodepth":  # what fit4d does on a scene without depth maps
-        start = initial_points(replace(train, depths=None), method="auto", num=num, rng=seed)
+    elif init.startswith("auto"):  # what fit4d does (static: views of all times matched)
+        flat = replace(train, times=np.zeros(len(train.times)))
+        if init == "auto-nodepth":
+            flat = replace(flat, depths=None)
+        start = initial_points(flat, method="auto", num=num, rng=seed)
         g, source = Gaussians.from_points(start.points, start.colors, rng=seed), start.source
     else:
         start = initial_points(train, method=init, num=num, rng=seed)
@@ -163,7 +166,10 @@ def mujoco(args):
         "| train PSNR dB | held-out PSNR dB | held-out SSIM |"
     )
     print("|---|---|---|---|---:|---:|---:|---|---:|---:|---:|")
-    for d in sorted(p for p in root.iterdir() if (p / "transforms_train.json").is_file()):
+    scenes = sorted(p for p in root.iterdir() if (p / "transforms_train.json").is_file())
+    if args.scenes:
+        scenes = [p for p in scenes if p.name in args.scenes.split(",")]
+    for d in scenes:
         for bg in args.backgrounds.split(","):
             bgc = None if bg == "dataset" else (0.0, 0.0, 0.0)
             train = load_scene(d, "train", max_size=args.max_size, background=bgc)
@@ -205,6 +211,7 @@ def main() -> None:
         "--variants", default="before,frustum,triangulate,stereo,auto,depth,+reset,+prune"
     )
     parser.add_argument("--backgrounds", default="dataset,black")
+    parser.add_argument("--scenes", default="", help="comma-separated MuJoCo scene names")
     args = parser.parse_args()
     torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
     spheres(args) if args.suite == "spheres" else mujoco(args)

@@ -67,7 +67,7 @@ def test_errors_one_line_exit_2(scene, tmp_path, capsys):
     assert "--model" in capsys.readouterr().err
     # a registered dynamic model on a scene of one time: one line, exit 2, no output
     assert run(["fit4d", str(scene), "-o", str(tmp_path / "o"), "--model", "gauss4d"]) == 2
-    assert "2 times" in capsys.readouterr().err
+    assert "at least 2" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
     assert run(["synth-scene", "-o", str(scene)]) == 2
     assert "not empty" in capsys.readouterr().err

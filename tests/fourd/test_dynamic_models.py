@@ -141,5 +141,5 @@ def test_models_need_two_times(blob_scene):
     scene, _ = blob_scene
     one = scene.at_time(0.0)
     for name in ("dynamic3d", "gauss4d", "scaffold"):
-        with pytest.raises(ValueError, match="2 times"):
+        with pytest.raises(ValueError, match="at least 2"):
             MODELS.get(name).function.fit(one, iters=2)

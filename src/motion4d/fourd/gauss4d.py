@@ -191,6 +191,7 @@ class Gauss4D(Model4D):
     """
 
     model_type = "gauss4d"
+    min_times = 2
 
     def __init__(self, params: dict[str, Tensor], meta: dict | None = None) -> None:
         missing = [k for k in PARAMS_4D if k not in params]
@@ -346,8 +347,7 @@ class Gauss4D(Model4D):
             Initial temporal standard deviation in units of the smallest time step.
         """
         times = scene.unique_times
-        if len(times) < 2:
-            raise ValueError(f"gauss4d needs a scene with >= 2 times; got {len(times)}")
+        cls.check_scene(scene)
         step_t = float(np.min(np.diff(times)))
         pts, cols, ts, sources = [], [], [], set()
         per = max(num_init // len(times), 2)
