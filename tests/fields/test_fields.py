@@ -22,7 +22,9 @@ from motion4d.fourd.data import SceneData  # noqa: E402
 from motion4d.fourd.metrics import psnr  # noqa: E402
 from motion4d.synth.dynamic_scene import make_dynamic_scene  # noqa: E402
 
-TINY = dict(rays=256, n_near=2, n_core=32, n_far=8, resolutions=(32, 64), occ_warmup=50, occ_every=50)
+TINY = dict(
+    rays=256, n_near=2, n_core=32, n_far=8, resolutions=(32, 64), occ_warmup=50, occ_every=50
+)
 
 
 def _data(sc) -> SceneData:
@@ -136,7 +138,7 @@ def test_nsff_rendered_flow_follows_a_known_scene_flow(tiny):
     """A dynamic branch whose scene flow is a constant translation: the rendered 2D flow
     of the opaque content is the projection of that translation."""
     sc, data = tiny
-    model = NSFF.fit(data, iters=2, seed=0, **TINY)
+    model = NSFF.fit(data, iters=2, seed=0, extra={"flow_method": "horn-schunck"}, **TINY)
     shift = torch.tensor([0.3, -0.2, 0.1])
     mlp = model.dynamic_field.mlp[-1]
     with torch.no_grad():

@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("torch")
 
-from motion4d.cli import run  # noqa: E402
+from motion4d.cli import run
 
 
 @pytest.mark.parametrize("model", ["kplanes", "nsff"])

@@ -9,9 +9,10 @@ Samples along a ray (`sample_ray`): a few uniform samples from the near plane to
 core sphere, uniform samples inside the core sphere (where the scene is) and samples
 linear in disparity from the core sphere to the far plane; stratified jitter while
 training; the last sample's interval is unbounded (NeRF's convention), so every ray ends
-opaque on the far background. `OccupancyGrid` is the Instant-NGP [2]_ acceleration: a coarse boolean grid
-over the contracted cube, refreshed from the field's density, marks the cells the field
-is evaluated in; samples in empty cells get zero density without a field query.
+opaque on the far background. `OccupancyGrid` is the Instant-NGP [2]_ acceleration: a
+coarse boolean grid over the contracted cube, refreshed from the field's density,
+marks the cells the field is evaluated in; samples in empty cells get zero density
+without a field query.
 
 `composite` is the quadrature of the volume rendering integral ([3]_ eq. 3):
 ``alpha_k = 1 - exp(-sigma_k delta_k)``, ``T_k = prod_{j<k} (1 - alpha_j)``,

@@ -107,4 +107,4 @@ __all__ = [
 ]
 
 # the radiance / scene-flow fields (motion4d.fields) register their models here
-import motion4d.fields  # noqa: E402, F401
+import motion4d.fields  # noqa: F401
