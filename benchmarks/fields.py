@@ -6,7 +6,8 @@ times (ground-truth depth given to every model), held-out camera at every traini
 mid-point time ("new view") and the training cameras at the mid-point times ("new
 time"). Reported per model: PSNR / SSIM, fit seconds, render frames per second at 64 px,
 load average; for ``nsff`` the end-point error of its rendered 2D flow (`NSFF.render_flow`)
-on the held-out camera's consecutive frames against the ground-truth flow, beside
+on the held-out camera's consecutive frames against the ground-truth flow (all pixels,
+and in brackets the pixels moving more than `MOVING_PX`), beside
 motion4d's own ``variational`` optical flow on the same (ground-truth) image pairs; and
 the median 3D trajectory error of the particles for the models that have
 correspondence (not ``kplanes``, whose particles are per-time surface samples).
@@ -34,6 +35,9 @@ from motion4d.geometry.motion_fields import Particles, trajectory_error
 from motion4d.synth.dynamic_scene import make_dynamic_scene
 
 import torch  # isort: skip
+
+#: Ground-truth flow above this many pixels marks a moving pixel.
+MOVING_PX = 0.5
 
 
 def scene_data(sc) -> SceneData:
@@ -77,14 +81,18 @@ def evaluate(model, sc, model_name: str) -> dict:
         "time": float(np.mean(parts["new time"])),
         "fps": fps,
         "epe": float("nan"),
+        "epe_moving": float("nan"),
         "traj_pct": float("nan"),
     }
     if model_name == "nsff":
-        epes = []
+        epes, mov = [], []
         for a, b in flow_pairs(sc):
             fl = model.render_flow(a.camera, a.time, b.camera, b.time)
-            epes.append(float(np.linalg.norm(fl - a.flow, axis=-1).mean()))
+            err = np.linalg.norm(fl - a.flow, axis=-1)
+            epes.append(float(err.mean()))
+            mov.append(err[np.linalg.norm(a.flow, axis=-1) > MOVING_PX])
         out["epe"] = float(np.mean(epes))
+        out["epe_moving"] = float(np.concatenate(mov).mean())
     if model_name not in ("kplanes", "static"):
         est, times = model.trajectories(sc.track_times)
         err = trajectory_error(Particles(times, est), Particles(sc.track_times, sc.track_points))
@@ -93,13 +101,15 @@ def evaluate(model, sc, model_name: str) -> dict:
     return out
 
 
-def variational_epe(sc) -> float:
-    """EPE of motion4d's variational flow on the held-out camera's ground-truth frames."""
-    e = []
+def variational_epe(sc) -> tuple[float, float]:
+    """EPE (all pixels, moving pixels) of motion4d's variational flow, held-out camera."""
+    e, mov = [], []
     for a, b in flow_pairs(sc):
         fl = estimate_flow(a.image, b.image, method="variational")
-        e.append(float(np.linalg.norm(fl - a.flow, axis=-1).mean()))
-    return float(np.mean(e))
+        err = np.linalg.norm(fl - a.flow, axis=-1)
+        e.append(float(err.mean()))
+        mov.append(err[np.linalg.norm(a.flow, axis=-1) > MOVING_PX])
+    return float(np.mean(e)), float(np.concatenate(mov).mean())
 
 
 def main() -> None:
@@ -121,7 +131,8 @@ def main() -> None:
     )
     print(
         "\n| scene | views | model | fit s | load | PSNR dB | new view dB | new time dB "
-        "| SSIM | flow EPE px | variational EPE px | traj. % extent | fps 64 px |"
+        "| SSIM | flow EPE px (moving) | variational EPE px (moving) | traj. % extent "
+        "| fps 64 px |"
     )
     print("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     runs = [(s, args.views) for s in args.scenes.split(",") if s]
@@ -137,7 +148,7 @@ def main() -> None:
             rng=args.seed,
         )
         data = scene_data(sc)
-        var_epe = variational_epe(sc)
+        var_epe, var_mov = variational_epe(sc)
         for model_name in args.models.split(","):
             cls = MODELS.get(model_name).function
             opts: dict = {"init": "depth", "num_init": args.num_init}
@@ -156,7 +167,8 @@ def main() -> None:
             print(
                 f"| {name} | {views} | {model_name} | {fit_s:.0f} | {load0:.0f}-{load1:.0f} "
                 f"| {r['psnr']:.2f} | {r['view']:.2f} | {r['time']:.2f} | {r['ssim']:.3f} "
-                f"| {r['epe']:.3f} | {var_epe:.3f} | {r['traj_pct']:.2f} | {r['fps']:.2f} |",
+                f"| {r['epe']:.3f} ({r['epe_moving']:.2f}) | {var_epe:.3f} ({var_mov:.2f}) "
+                f"| {r['traj_pct']:.2f} | {r['fps']:.2f} |",
                 flush=True,
             )
 
