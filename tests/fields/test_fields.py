@@ -109,20 +109,18 @@ def test_kplanes_save_load_particles(fitted, tmp_path):
     path = tmp_path / "m.npz"
     fitted.save(path)
     back = load_model(path, "kplanes")
-    cam = fitted.ref_origins  # noqa: F841
-    a = fitted.render(_cam(fitted), 0.3).color
-    b = back.render(_cam(fitted), 0.3).color
+    cam = _cam()
+    a = fitted.render(cam, 0.3).color
+    b = back.render(cam, 0.3).color
     assert torch.allclose(a, b)
     means, times = back.trajectories()
     assert means.shape[0] == len(times) == 3 and np.isfinite(means).all()
     with pytest.raises(ValueError, match="time"):
-        back.render(_cam(fitted), 1.5)
+        back.render(cam, 1.5)
 
 
-def _cam(model):
-    from motion4d.synth.dynamic_scene import make_dynamic_scene as mk
-
-    return mk("rigid", views=1, frames=1, size=16, samples=1).train[0].camera
+def _cam():
+    return make_dynamic_scene("rigid", views=1, frames=1, size=16, samples=1).train[0].camera
 
 
 def test_bad_input(tiny):
