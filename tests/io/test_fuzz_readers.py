@@ -113,6 +113,19 @@ def _read_colmap(path: Path):
     return read_colmap_cameras(path.parent)
 
 
+def _valid_model(path: Path) -> None:
+    from motion4d.fourd.model_io import write_model_file
+
+    rng = np.random.default_rng(0)
+    write_model_file(path, "static", {"means": rng.normal(size=(4, 3))}, {"sh_degree": 0})
+
+
+def _read_model(path: Path):
+    from motion4d.fourd.model_io import read_model_file
+
+    return read_model_file(path)
+
+
 def _read_tracks(path: Path):
     from motion4d.io.tracks import load_tracks
 
@@ -126,6 +139,7 @@ READERS: dict[str, tuple[str, Callable[[Path], object], Callable[[Path], None]]]
     "hopkins": ("_truth.mat", read_hopkins, _valid_hopkins),
     "pfm": (".pfm", read_pfm, _valid_pfm),
     "tracks": (".npz", _read_tracks, _valid_tracks),
+    "model": ("model.npz", _read_model, _valid_model),
     "transforms": ("transforms_train.json", _read_transforms, _valid_transforms),
     "panoptic": ("train_meta.json", _read_panoptic, _valid_panoptic),
     "colmap": ("images.txt", _read_colmap, _valid_colmap_images),
