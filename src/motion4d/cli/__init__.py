@@ -20,13 +20,6 @@ from motion4d.cli import sfm as _sfm  # noqa: F401
 from motion4d.cli import stabilize as _stabilize  # noqa: F401
 from motion4d.cli import stereo as _stereo  # noqa: F401
 from motion4d.cli import track as _track  # noqa: F401
-from motion4d.cli.app import app, run
+from motion4d.cli.app import app, main, run
 
 __all__ = ["app", "main", "run"]
-
-
-def main() -> None:
-    """Console-script entry point."""
-    import sys
-
-    sys.exit(run())

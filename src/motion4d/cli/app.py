@@ -35,6 +35,7 @@ __all__ = [
     "describe_range",
     "err_console",
     "fail",
+    "main",
     "open_video",
     "print_methods",
     "progress_iter",
@@ -232,3 +233,10 @@ def run(argv: list[str] | None = None) -> int:
         _report_bug(err)
         return 1
     return 0
+
+
+def main() -> None:
+    """Console-script entry point (``motion4d``): exits with `run`'s code."""
+    import sys
+
+    sys.exit(run())
