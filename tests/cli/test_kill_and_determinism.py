@@ -1,6 +1,7 @@
 """SIGKILL mid-run never damages the previous output; fixed seeds give byte-equal outputs."""
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -81,3 +82,23 @@ def test_flow_and_segment_are_deterministic(clip, tmp_path):
                 assert a[key] == b[key], key
     flows = sorted((tmp_path / "flow_a").glob("*.flo"))
     assert len(flows) == 3 and np.isfinite(read_flo(flows[0])).all()
+
+
+def test_fit4d_killed_mid_run_leaves_no_half_written_model(tmp_path):
+    pytest.importorskip("torch")
+    from motion4d.fourd.model_io import read_model_file
+    from motion4d.io.ply import read_gaussian_ply
+
+    scene = tmp_path / "scene"
+    assert run(["synth-scene", "-o", str(scene), "--scene", "static", "--views", "3",
+                "--frames", "1", "--size", "16"]) == 0  # fmt: skip
+    out = tmp_path / "model"
+    args = ["fit4d", str(scene), "-o", str(out), "--model", "static", "--iters", "3000"]
+    for delay in (2.0, 6.0, 12.0):
+        _kill_after(args, delay)
+        # whatever is there under its final name is complete (written atomically)
+        if (out / "model.npz").exists():
+            read_model_file(out / "model.npz")
+        for ply in out.rglob("*.ply"):
+            read_gaussian_ply(ply)
+        shutil.rmtree(out, ignore_errors=True)
