@@ -135,13 +135,14 @@ def segment_command(
     # (`max_side`), the write pass decodes the video again and upsamples one label map at a
     # time, so memory does not grow with the frame size.
     reader = open_video(video, start, num_frames)
-    count = 0
+    count, finished = 0, False
 
     def counted():
-        nonlocal count
+        nonlocal count, finished
         for frame in progress_iter(reader, description="read", total=reader.frame_count):
             count += 1
             yield frame
+        finished = True
 
     try:
         result = segment_video(
@@ -154,7 +155,7 @@ def segment_command(
             progress=lambda it: progress_iter(it, description="flow", total=count - 1),
         )
     except ValueError:
-        if count < 2:
+        if finished and count < 2:
             raise UserError(
                 f"{describe_range(video, start, num_frames)} has {count} frame(s); "
                 "segmentation needs at least 2"
