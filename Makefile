@@ -38,7 +38,7 @@ bench: $(STAMP)
 	$(BIN)/pip install --quiet -e '.[all,bench]'
 	mkdir -p bench_out
 	$(BIN)/python benchmarks/flow_middlebury.py --data $(DATA)/middlebury | tee bench_out/flow_middlebury.md
-	$(BIN)/python benchmarks/flow_memory.py --frames 300 --method fast | tee bench_out/flow_memory.md
+	$(BIN)/python benchmarks/video_memory.py --frames 300 --width 3840 --height 2160 | tee bench_out/video_memory.md
 	$(BIN)/python benchmarks/geometry.py | tee bench_out/geometry.md
 	$(BIN)/python benchmarks/tracking.py --data $(DATA) | tee bench_out/tracking.md
 	$(BIN)/python benchmarks/hopkins155.py --data $(DATA)/hopkins155 --estimate-k | tee bench_out/hopkins155.md

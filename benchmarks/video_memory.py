@@ -1,4 +1,4 @@
-"""Peak memory of ``motion4d flow VIDEO`` on a long 1080p video.
+"""Peak memory of ``motion4d flow|track|segment VIDEO`` on a long, large video.
 
 Generates a synthetic 1920x1080 H.264 video (a large texture under a slow
 pan plus a moving textured disc), runs the CLI on its first N frames for
@@ -6,7 +6,8 @@ several N in a child process, and reports the child's peak RSS
 (``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss``). Flat peak RSS across N
 shows that frames are streamed and outputs written as they come.
 
-Usage: python benchmarks/flow_memory.py [--frames 300] [--method lucas-kanade]
+Usage: python benchmarks/video_memory.py [--frames 300] [--width 3840 --height 2160]
+       [--commands flow,track,segment] [--method fast]
 """
 
 from __future__ import annotations
@@ -42,14 +43,18 @@ def make_video(path: Path, num_frames: int, width: int, height: int) -> None:
             writer.write(frame)
 
 
-def run_cli(video: Path, method: str, out: Path) -> tuple[float, float]:
-    """Run ``motion4d flow`` in a fresh child; return (its peak RSS in MB, seconds)."""
+def run_cli(video: Path, command: str, method: str, out: Path) -> tuple[float, float]:
+    """Run ``motion4d COMMAND`` in a fresh child; return (its peak RSS in MB, seconds)."""
     probe = (
         "import resource, subprocess, sys\n"
         "subprocess.run(sys.argv[1:], check=True, stdout=subprocess.DEVNULL)\n"
         "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)\n"
     )
-    cmd = [sys.executable, "-m", "motion4d.cli", "flow", str(video), "-o", str(out), "-m", method]
+    target = out / "tracks.npz" if command == "track" else out
+    out.mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "-m", "motion4d.cli", command, str(video), "-o", str(target)]
+    if command == "flow":
+        cmd += ["-m", method]
     start = time.perf_counter()
     res = subprocess.run(
         [sys.executable, "-c", probe, *cmd], check=True, capture_output=True, text=True
@@ -62,21 +67,23 @@ def run_cli(video: Path, method: str, out: Path) -> tuple[float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--frames", type=int, default=300)
-    parser.add_argument("--method", default="lucas-kanade")
+    parser.add_argument("--method", default="fast", help="flow method of the flow command")
+    parser.add_argument("--commands", default="flow,track,segment")
     parser.add_argument("--width", type=int, default=1920)
     parser.add_argument("--height", type=int, default=1080)
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="m4d_mem_"))
     try:
-        print(f"{args.width}x{args.height} synthetic H.264 video, `motion4d flow VIDEO -o DIR`")
-        print("| frames | method | peak RSS (MB) | seconds | s / pair |")
+        print(f"{args.width}x{args.height} synthetic H.264 video, `motion4d COMMAND VIDEO -o OUT`")
+        print("| command | frames | peak RSS (MB) | seconds | s / frame |")
         print("|---|---|---|---|---|")
         for n in sorted({min(10, args.frames), args.frames}):
             video = work / f"video_{n}.mp4"
             make_video(video, n, args.width, args.height)
-            peak, secs = run_cli(video, args.method, work / f"out_{n}")
+            for command in args.commands.split(","):
+                peak, secs = run_cli(video, command, args.method, work / f"out_{n}")
+                print(f"| {command} | {n} | {peak:.0f} | {secs:.1f} | {secs / n:.2f} |", flush=True)
             video.unlink()
-            print(f"| {n} | {args.method} | {peak:.0f} | {secs:.1f} | {secs / (n - 1):.2f} |")
     finally:
         shutil.rmtree(work)
 
