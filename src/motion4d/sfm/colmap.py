@@ -123,8 +123,6 @@ def _add_track_matches(db_path: Path, tracks: Tracks, rows: dict[str, int], over
             index[vis] = kp.shape[0] + np.arange(vis.size)
             local[im.image_id] = (index, kp.shape[0])
             db.update_keypoints(im.image_id, np.vstack([kp, new]))
-        pair_ids, all_matches = db.read_all_matches()
-        existing = dict(zip(pair_ids, all_matches, strict=True))
         for a, im0 in enumerate(images):
             for im1 in images[a + 1 : a + 1 + overlap]:
                 i0, i1 = local[im0.image_id][0], local[im1.image_id][0]
@@ -135,11 +133,13 @@ def _add_track_matches(db_path: Path, tracks: Tracks, rows: dict[str, int], over
                 id0, id1 = im0.image_id, im1.image_id
                 if pycolmap.should_swap_image_pair(id0, id1):
                     id0, id1, klt = id1, id0, klt[:, ::-1]
-                pair = pycolmap.image_pair_to_pair_id(id0, id1)
-                old = existing.get(pair)
-                if old is not None:
+                # a pair SIFT matched already (asked of the database itself: the pair ids
+                # of read_all_matches did not always find it, and a second write of a pair
+                # violates the table's key)
+                if db.exists_matches(id0, id1):
+                    old = np.asarray(db.read_matches(id0, id1), np.uint32).reshape(-1, 2)
                     db.delete_matches(id0, id1)
-                    klt = np.vstack([np.asarray(old, np.uint32).reshape(-1, 2), klt])
+                    klt = np.vstack([old, klt])
                 db.write_matches(id0, id1, np.ascontiguousarray(klt))
     finally:
         db.close()
