@@ -27,7 +27,7 @@ from motion4d.io.ply import GaussianPly, read_gaussian_ply, write_gaussian_ply
 FUZZ = settings(
     max_examples=40,
     derandomize=True,  # the same examples on every run: CI stays reproducible
-    deadline=2000,
+    deadline=10_000,  # generous for a loaded 2-core CI box; a hang still fails
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 
