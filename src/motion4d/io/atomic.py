@@ -8,7 +8,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_path", "check_output_path"]
+__all__ = ["atomic_dir", "atomic_path", "check_output_path"]
 
 
 def check_output_path(path: str | os.PathLike[str], name: str = "output") -> Path:
@@ -64,3 +64,34 @@ def atomic_path(path: str | os.PathLike[str], name: str = "output") -> Iterator[
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | os.PathLike[str], name: str = "output folder") -> Iterator[Path]:
+    """Yield a temporary folder that becomes `path` only if the block succeeds.
+
+    The folder is made beside the target (so the final ``os.replace`` is atomic); on any
+    exception it is removed and nothing appears under the target's name.
+
+    Raises
+    ------
+    ValueError
+        If `path` exists and is not an empty folder, or its parent is missing.
+    """
+    import shutil
+
+    target = Path(path)
+    if target.exists() and (not target.is_dir() or any(target.iterdir())):
+        raise ValueError(f"{name} {str(target)!r} exists and is not empty")
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.is_dir():
+        raise ValueError(f"output directory does not exist: {str(parent)!r}")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=parent))
+    try:
+        yield tmp
+        if target.exists():
+            target.rmdir()
+        os.replace(tmp, target)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)

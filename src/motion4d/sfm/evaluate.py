@@ -188,21 +188,9 @@ def align_similarity(
     rotation : ndarray of shape (3, 3)
     translation : ndarray of shape (3,)
     """
-    x = np.asarray(source, dtype=np.float64)
-    y = np.asarray(target, dtype=np.float64)
-    if x.shape != y.shape or x.ndim != 2 or x.shape[1] != 3 or x.shape[0] < 3:
-        raise ValueError(f"source and target must both be (N >= 3, 3); got {x.shape}, {y.shape}")
-    mx, my = x.mean(0), y.mean(0)
-    xc, yc = x - mx, y - my
-    cov = yc.T @ xc / x.shape[0]
-    u, d, vt = np.linalg.svd(cov)
-    s = np.eye(3)
-    if np.linalg.det(u) * np.linalg.det(vt) < 0:
-        s[2, 2] = -1.0
-    rot = u @ s @ vt
-    var_x = (xc**2).sum() / x.shape[0]
-    scale = float(np.trace(np.diag(d) @ s) / var_x) if var_x > 0 else 1.0
-    return scale, rot, my - scale * rot @ mx
+    from motion4d.geometry.pointmaps import fit_similarity
+
+    return fit_similarity(source, target)
 
 
 def evaluate_poses(

@@ -25,12 +25,12 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from motion4d.io.atomic import atomic_dir
 from motion4d.io.ply import write_point_ply
 from motion4d.io.scene import write_transforms
 from motion4d.sfm._common import SfMResult
@@ -71,14 +71,7 @@ def write_reconstruction(
     """
     if not result:
         raise ValueError(result.message or "nothing registered: no output written")
-    target = Path(path)
-    if target.exists() and (not target.is_dir() or any(target.iterdir())):
-        raise ValueError(f"output folder {str(target)!r} exists and is not empty")
-    parent = target.parent if str(target.parent) else Path(".")
-    if not parent.is_dir():
-        raise ValueError(f"output directory does not exist: {str(parent)!r}")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=parent))
-    try:
+    with atomic_dir(path) as tmp:
         (tmp / "images").mkdir()
         for name in image_names or result.image_names:
             if (Path(image_dir) / name).is_file():  # track files have no images
@@ -115,10 +108,4 @@ def write_reconstruction(
                 ply_file_path="points.ply",
                 engine=result.engine,
             )
-        if target.exists():
-            target.rmdir()
-        os.replace(tmp, target)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-    return target
+    return Path(path)

@@ -31,8 +31,6 @@ References
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -42,6 +40,7 @@ import numpy as np
 from motion4d._validate import check_choice, check_int
 from motion4d.geometry.camera import intrinsics_from_fov, look_at, project
 from motion4d.geometry.rotations import axis_angle_to_matrix
+from motion4d.io.atomic import atomic_dir
 from motion4d.types import Camera
 
 __all__ = [
@@ -632,14 +631,7 @@ def write_dynamic_scene(path: str | os.PathLike[str], scene: DynamicScene) -> Pa
     from motion4d.io.image import write_image
     from motion4d.io.scene import write_transforms
 
-    target = Path(path)
-    if target.exists() and (not target.is_dir() or any(target.iterdir())):
-        raise ValueError(f"output folder {str(target)!r} exists and is not empty")
-    parent = target.parent if str(target.parent) else Path(".")
-    if not parent.is_dir():
-        raise ValueError(f"output directory does not exist: {str(parent)!r}")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=parent))
-    try:
+    with atomic_dir(path) as tmp:
         for split, views in (("train", scene.train), ("test", scene.test)):
             entries = []
             for fr in views:
@@ -670,13 +662,7 @@ def write_dynamic_scene(path: str | os.PathLike[str], scene: DynamicScene) -> Pa
             object_ids=scene.track_objects,
             object_names=np.array(scene.object_names),
         )
-        if target.exists():
-            target.rmdir()
-        os.replace(tmp, target)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-    return target
+    return Path(path)
 
 
 def render_moving_mask(objects: list[Primitive], camera: Camera, time: float) -> np.ndarray:
