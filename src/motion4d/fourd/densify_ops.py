@@ -18,6 +18,8 @@ References
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from torch import Tensor
 
@@ -86,6 +88,7 @@ def grow(
     *,
     split_factor: float = 1.6,
     generator: torch.Generator | None = None,
+    rotation: Callable[[dict[str, Tensor], Tensor], Tensor] | None = None,
 ) -> None:
     """Clone and split Gaussians ([1]_, section 5.2).
 
@@ -102,7 +105,13 @@ def grow(
     split_factor : float, default 1.6
     generator : torch.Generator, optional
         For the positions of the split children.
+    rotation : callable, optional
+        ``rotation(params, idx)`` gives the (M, D, D) rotations of the Gaussians `idx`,
+        whose means and scales have D components; default the 3D rotations of ``quats``
+        (a 4D model passes its space-time rotation).
     """
+    if rotation is None:
+        rotation = _quat_rotations
     with torch.no_grad():
         cidx = clone.nonzero()[:, 0]
         sidx = split.nonzero()[:, 0]
@@ -113,7 +122,7 @@ def grow(
             parts = [v[keep], v[cidx]]
             if k == "means":
                 scales = torch.exp(params["scales"].detach()[sidx]).repeat(2, 1)
-                rot = quat_to_rotmat(params["quats"].detach()[sidx]).repeat(2, 1, 1)
+                rot = rotation(params, sidx).repeat(2, 1, 1)
                 z = torch.randn(scales.shape, generator=generator, dtype=scales.dtype)
                 offs = (rot @ (z * scales)[..., None])[..., 0]
                 parts.append(v[sidx].repeat(2, 1) + offs)
@@ -124,6 +133,10 @@ def grow(
             new[k] = torch.cat(parts)
         src = torch.cat([keep, cidx, torch.full((2 * len(sidx),), -1, dtype=torch.long)])
     replace_params(params, optimizer, new, src)
+
+
+def _quat_rotations(params: dict[str, Tensor], idx: Tensor) -> Tensor:
+    return quat_to_rotmat(params["quats"].detach()[idx])
 
 
 def reset_opacity(

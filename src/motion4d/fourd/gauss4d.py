@@ -145,36 +145,22 @@ class SpaceTimeDensify(DensifyStrategy):
             split &= keep
             densify_ops.prune(params, optimizer, keep)
             idx = keep.nonzero()[:, 0]
-            _grow_4d(params, optimizer, clone[idx], split[idx], self.split_factor)
+            densify_ops.grow(
+                params,
+                optimizer,
+                clone[idx],
+                split[idx],
+                split_factor=self.split_factor,
+                rotation=_rotations_4d,
+            )
             state.update(self.initialize_state(params["means"].shape[0]))
         if self.resets_at(step):
             densify_ops.reset_opacity(params, optimizer, 0.01)
 
 
-def _grow_4d(params, optimizer, clone: Tensor, split: Tensor, factor: float) -> None:
-    """Clone, and split into two samples of the 4D Gaussian with scales / `factor`."""
-    with torch.no_grad():
-        cidx = clone.nonzero()[:, 0]
-        sidx = split.nonzero()[:, 0]
-        keep = (~split).nonzero()[:, 0]
-        new = {}
-        for k, v in params.items():
-            v = v.detach()
-            parts = [v[keep], v[cidx]]
-            if k == "means":
-                s = torch.exp(params["scales"].detach()[sidx]).repeat(2, 1)
-                rot = rotation_4d(
-                    params["quats_left"].detach()[sidx], params["quats_right"].detach()[sidx]
-                ).repeat(2, 1, 1)
-                offs = (rot @ (torch.randn_like(s) * s)[..., None])[..., 0]
-                parts.append(v[sidx].repeat(2, 1) + offs)
-            elif k == "scales":
-                parts.append(v[sidx].repeat(2, 1) - float(np.log(factor)))
-            else:
-                parts.append(v[sidx].repeat(2, *(1,) * (v.ndim - 1)))
-            new[k] = torch.cat(parts)
-        src = torch.cat([keep, cidx, torch.full((2 * len(sidx),), -1, dtype=torch.long)])
-    densify_ops.replace_params(params, optimizer, new, src)
+def _rotations_4d(params: dict[str, Tensor], idx: Tensor) -> Tensor:
+    """The 4D rotations of Gaussians `idx` (for `densify_ops.grow`'s split samples)."""
+    return rotation_4d(params["quats_left"].detach()[idx], params["quats_right"].detach()[idx])
 
 
 class Gauss4D(Model4D):
