@@ -57,11 +57,16 @@ def _relative(path: Path, root: Path) -> str:
     return rel if rel != "." else root.name
 
 
-def _mp4_frames(path: Path):
+def _mp4_frames(path: Path) -> list[np.ndarray]:
+    """At most `MAX_FRAMES` frames of a video, evenly spaced, decoded as a stream."""
     from motion4d.io import VideoReader
 
-    frames = list(VideoReader(path))
-    return _subsample(frames)
+    reader = VideoReader(path)
+    count = reader.frame_count
+    if count is None:  # the container does not say: keep every frame, then subsample
+        return _subsample(list(reader))
+    keep = set(_subsample(list(range(count))))
+    return [frame for t, frame in enumerate(reader) if t in keep]
 
 
 def _flow_dirs(run_dir: Path) -> list[Path]:
