@@ -81,9 +81,9 @@ def build_report(
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     page = (
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
-        f"<title>motion4d report: {html.escape(root.name)}</title><style>{_CSS}</style>"
+        f"<title>motion4d report: {html.escape(root.resolve().name)}</title><style>{_CSS}</style>"
         f"<script>{plotly.offline.get_plotlyjs()}</script></head><body>"
-        f"<h1>motion4d report: {html.escape(str(root))}</h1><p>written {stamp}</p>"
+        f"<h1>motion4d report: {html.escape(str(root.resolve()))}</h1><p>written {stamp}</p>"
         f"<nav>{''.join(nav)}</nav>{''.join(body)}</body></html>"
     )
     out = Path(output)
