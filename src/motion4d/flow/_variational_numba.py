@@ -10,6 +10,20 @@ import numpy as np
 from numba import njit, prange
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def _rof_primal(image, px, py, th, g):  # pragma: no cover - numba
+    """Write the primal ``g = image + theta * div p`` (negative adjoint of forward differences)."""
+    h, w = image.shape
+    for y in prange(h):
+        for x in range(w):
+            d = px[y, x] + py[y, x]
+            if x > 0:
+                d -= px[y, x - 1]
+            if y > 0:
+                d -= py[y - 1, x]
+            g[y, x] = image[y, x] + th * d
+
+
 @njit(cache=True, fastmath=True, parallel=True)
 def _rof_dual(image: np.ndarray, theta: float, num_iter: int) -> np.ndarray:
     """Structure part of `image` by ROF denoising, projected dual gradient (Chambolle 2004).
@@ -25,14 +39,7 @@ def _rof_dual(image: np.ndarray, theta: float, num_iter: int) -> np.ndarray:
     step = np.float32(1.0 / (4.0 * theta))
     th = np.float32(theta)
     for _ in range(num_iter):
-        for y in prange(h):
-            for x in range(w):
-                d = px[y, x] + py[y, x]
-                if x > 0:
-                    d -= px[y, x - 1]
-                if y > 0:
-                    d -= py[y - 1, x]
-                g[y, x] = image[y, x] + th * d
+        _rof_primal(image, px, py, th, g)
         for y in prange(h):
             for x in range(w):
                 gx = g[y, x + 1] - g[y, x] if x < w - 1 else np.float32(0.0)
@@ -46,16 +53,8 @@ def _rof_dual(image: np.ndarray, theta: float, num_iter: int) -> np.ndarray:
                 # the last column / row of p stays 0 (Neumann boundary)
                 px[y, x] = qx if x < w - 1 else np.float32(0.0)
                 py[y, x] = qy if y < h - 1 else np.float32(0.0)
-    out = np.empty((h, w), np.float32)
-    for y in range(h):
-        for x in range(w):
-            d = px[y, x] + py[y, x]
-            if x > 0:
-                d -= px[y, x - 1]
-            if y > 0:
-                d -= py[y - 1, x]
-            out[y, x] = image[y, x] + th * d
-    return out
+    _rof_primal(image, px, py, th, g)
+    return g
 
 
 @njit(cache=True, fastmath=True)

@@ -151,6 +151,21 @@ def _center(values):  # pragma: no cover - compiled
         values[k] -= mean
 
 
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _center_spread(values):  # pragma: no cover - compiled
+    """Subtract the mean of a float64 window in place; return its standard deviation."""
+    n = len(values)
+    mean = 0.0
+    for k in range(n):
+        mean += values[k]
+    mean /= n
+    var = 0.0
+    for k in range(n):
+        values[k] -= mean
+        var += values[k] * values[k]
+    return np.sqrt(var / n)
+
+
 @numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)
 def track_translation(
     img0,
@@ -334,15 +349,7 @@ def track_affine(
         done = False
         while True:
             sample_window(img, height, width, a11, a12, a21, a22, cx, cy, half, jv)
-            mean = 0.0
-            for k in range(npix):
-                mean += jv[k]
-            mean /= npix
-            var = 0.0
-            for k in range(npix):
-                jv[k] -= mean
-                var += jv[k] * jv[k]
-            sd = np.sqrt(var / npix)
+            sd = _center_spread(jv)
             if sd < 1e-6:
                 st = LARGE_DISSIMILARITY
                 break
@@ -487,15 +494,7 @@ def sample_templates(
     sdv = np.empty(6, np.float64)
     for i in range(n):
         _window(img, 0, height, width, points[i, 0], points[i, 1], half, tv)
-        mean = 0.0
-        for k in range(npix):
-            mean += tv[k]
-        mean /= npix
-        var = 0.0
-        for k in range(npix):
-            tv[k] -= mean
-            var += tv[k] * tv[k]
-        sd = np.sqrt(var / npix)
+        sd = _center_spread(tv)
         spread[i] = sd
         inv = 1.0 / sd if sd > 0.0 else 0.0
         _window(gx, 0, height, width, points[i, 0], points[i, 1], half, tgrad_x[i])
