@@ -27,6 +27,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "FramesOption",
+    "ListMethodsOption",
     "StartOption",
     "UserError",
     "app",
@@ -84,6 +85,10 @@ StartOption = Annotated[
 #: ``--frames N``: how many frames of a video command's range (all when omitted).
 FramesOption = Annotated[
     int | None, typer.Option("--frames", help="Read at most this many frames from --start.")
+]
+#: ``--list-methods``: print a capability's registered methods, default first, and exit.
+ListMethodsOption = Annotated[
+    bool, typer.Option("--list-methods", help="Print the method names, default first.")
 ]
 
 

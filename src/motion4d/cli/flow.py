@@ -9,6 +9,7 @@ import typer
 
 from motion4d.cli.app import (
     FramesOption,
+    ListMethodsOption,
     StartOption,
     UserError,
     app,
@@ -96,9 +97,7 @@ def flow_command(
     ] = None,
     start: StartOption = 0,
     frames: FramesOption = None,
-    list_methods: Annotated[
-        bool, typer.Option("--list-methods", help="Print the method names, default first.")
-    ] = False,
+    list_methods: ListMethodsOption = False,
 ) -> None:
     """Estimate dense optical flow between two images or along a video.
 

@@ -12,6 +12,7 @@ if TYPE_CHECKING:
 
 from motion4d.cli.app import (
     FramesOption,
+    ListMethodsOption,
     StartOption,
     UserError,
     app,
@@ -92,9 +93,7 @@ def segment_command(
     ] = 640,
     start: StartOption = 0,
     num_frames: FramesOption = None,
-    list_methods: Annotated[
-        bool, typer.Option("--list-methods", help="Print the method names, default first.")
-    ] = False,
+    list_methods: ListMethodsOption = False,
 ) -> None:
     """Segment every pixel of a video into moving layers.
 

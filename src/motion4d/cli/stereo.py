@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from motion4d.cli.app import UserError, app, print_methods
+from motion4d.cli.app import ListMethodsOption, UserError, app, print_methods
 
 
 @app.command("stereo")
@@ -22,9 +22,7 @@ def stereo_command(
     max_disparity: Annotated[
         int, typer.Option("--max-disparity", help="Number of disparities searched (<= width).")
     ] = 64,
-    list_methods: Annotated[
-        bool, typer.Option("--list-methods", help="Print the method names, default first.")
-    ] = False,
+    list_methods: ListMethodsOption = False,
 ) -> None:
     """Compute the left view's disparity of a rectified stereo pair (x_right = x_left - d)."""
     from motion4d.geometry.stereo import STEREO_METHODS, check_stereo_pair

@@ -9,6 +9,7 @@ import typer
 
 from motion4d.cli.app import (
     FramesOption,
+    ListMethodsOption,
     StartOption,
     UserError,
     app,
@@ -69,9 +70,7 @@ def track_command(
     ] = None,
     start: StartOption = 0,
     frames: FramesOption = None,
-    list_methods: Annotated[
-        bool, typer.Option("--list-methods", help="Print the method names, default first.")
-    ] = False,
+    list_methods: ListMethodsOption = False,
 ) -> None:
     """Track points through a video and save them as (F, N, 2) points plus (F, N) visibility.
 
