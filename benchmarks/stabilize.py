@@ -229,10 +229,10 @@ def main() -> None:
         "vidstab (opencv<5 venv)": lambda s, d: run_vidstab(s, d, args.vidstab_python),
     }
     print(
-        "| clip | method | stability (min) | translation | rotation | cropping scale "
-        "| cropping area | distortion | ITF PSNR dB | fps |"
+        "| clip | method | stability (min) | translation | rotation | accel. px/f^2 "
+        "| accel. deg/f^2 | cropping scale | cropping area | distortion | ITF PSNR dB | fps |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for clip_name, src in clips.items():
         n_in = sum(1 for _ in VideoReader(src))
         for peer, fn in peers.items():
@@ -254,12 +254,13 @@ def main() -> None:
             except Exception as err:  # a peer that cannot run is reported, not fatal
                 print(
                     f"| {clip_name} | {peer} | not run: {type(err).__name__}: "
-                    f"{str(err).splitlines()[0][:80]} | | | | | | | |"
+                    f"{str(err).splitlines()[0][:80]} | | | | | | | | | |"
                 )
                 continue
             print(
                 f"| {clip_name} | {peer} | {m.stability:.3f} | {m.stability_translation:.3f} "
-                f"| {m.stability_rotation:.3f} | {m.cropping_scale:.3f} | {m.cropping_area:.3f} "
+                f"| {m.stability_rotation:.3f} | {m.acceleration_translation:.2f} "
+                f"| {m.acceleration_rotation:.3f} | {m.cropping_scale:.3f} | {m.cropping_area:.3f} "
                 f"| {m.distortion:.3f} | {m.itf_psnr:.2f} | {fps:.1f} |",
                 flush=True,
             )

@@ -10,6 +10,7 @@ from motion4d.apps import (
     evaluate_stabilization,
     largest_valid_rectangle,
     low_frequency_ratio,
+    path_acceleration,
 )
 from motion4d.io import VideoWriter
 from motion4d.synth import make_shaky_video
@@ -41,6 +42,26 @@ def test_low_frequency_ratio():
     noise = np.random.default_rng(1).normal(size=200)
     assert low_frequency_ratio(noise) < 0.15
     assert low_frequency_ratio(np.full(50, 3.0)) == 1.0
+    # the band ends below Nyquist for an even length (DC deleted, first half kept)
+    n = 40
+    low = np.sin(2 * np.pi * 3 * np.arange(n) / n)
+    assert low_frequency_ratio(low + (-1.0) ** np.arange(n)) == pytest.approx(1.0)
+    # a constant pan is not 1: the DFT sees the jump of its periodic extension
+    ramp = np.arange(35.0)
+    spec = np.abs(np.fft.fft(ramp)) ** 2
+    assert low_frequency_ratio(ramp) == pytest.approx(spec[1:6].sum() / spec[1:18].sum())
+    assert low_frequency_ratio(3.0 * ramp) == pytest.approx(low_frequency_ratio(ramp))
+
+
+def test_path_acceleration():
+    t = np.arange(30.0)
+    pan = np.stack([2.0 * t, -0.5 * t], axis=1)
+    assert path_acceleration(pan) == pytest.approx(0.0, abs=1e-12)
+    jitter = 0.25 * (-1.0) ** t
+    # second differences of a (-1)^t a are 4 a (-1)^t
+    assert path_acceleration(pan + jitter[:, None] * [1.0, 0.0]) == pytest.approx(1.0)
+    assert path_acceleration(t**2) == pytest.approx(2.0)
+    assert np.isnan(path_acceleration(t[:2]))
 
 
 def test_border_mask_only_counts_edge_connected_black():
@@ -80,3 +101,22 @@ def test_evaluate_identity_and_shaky(tmp_path):
             w.write(video.frame(t))
     with pytest.raises(ValueError, match="more frames"):
         evaluate_stabilization(src, short)
+
+
+def test_acceleration_separates_jitter_from_a_smooth_path(tmp_path):
+    """The rendering along the jitter-free cameras has a far smaller path acceleration."""
+    import dataclasses
+
+    video = make_shaky_video(height=144, width=192, num_frames=24, shift_jitter=3.0, rng=4)
+    smooth = dataclasses.replace(video, cameras=video.smooth_cameras)
+    paths = {}
+    for name, v in (("shaky", video), ("smooth", smooth)):
+        paths[name] = tmp_path / f"{name}.mp4"
+        with VideoWriter(paths[name], crf=10) as w:
+            for f in v:
+                w.write(f)
+    shaky = evaluate_stabilization(paths["shaky"], paths["shaky"], stride=8)
+    calm = evaluate_stabilization(paths["shaky"], paths["smooth"], stride=8)
+    assert shaky.acceleration_translation > 2.0
+    assert calm.acceleration_translation < 0.25 * shaky.acceleration_translation
+    assert calm.acceleration_rotation < shaky.acceleration_rotation

@@ -64,6 +64,7 @@ from motion4d.apps.stabilization_metrics import (
     evaluate_stabilization,
     largest_valid_rectangle,
     low_frequency_ratio,
+    path_acceleration,
 )
 from motion4d.apps.stabilize import (
     BORDER_MODES,
@@ -122,6 +123,7 @@ __all__ = [
     "load_index",
     "low_frequency_ratio",
     "motion_compensate",
+    "path_acceleration",
     "query_index",
     "read_codec_header",
     "read_description",

@@ -21,12 +21,22 @@ Definitions (the literature's implementations disagree, so they are exact here):
   tracks, LO-RANSAC) are chained into the camera path ``P_t = G_t P_{t-1}``; its
   translation signal is ``|(P_t[0, 2], P_t[1, 2])|`` and its rotation signal
   ``atan2(P_t[1, 0], P_t[0, 0])`` (the angle of the linear part; DIFRINT's released code
-  read the wrong entry). For each signal the energy of the 2nd to 6th Fourier
-  components is divided by the energy of all components but the first (DC), up to the
-  Nyquist frequency (the form of the evaluation code most papers share).
-  ``stability_translation`` and ``stability_rotation`` are the two ratios and
+  read the wrong entry). For each signal of n samples the energy of the 2nd to 6th
+  Fourier components (k = 1 .. 5) is divided by the energy of the components
+  k = 1 .. floor((n - 1) / 2), i.e. all but the DC term and, for even n, the Nyquist
+  term (exactly the evaluation code most papers share: DFT, DC deleted, first half
+  kept). ``stability_translation`` and ``stability_rotation`` are the two ratios and
   ``stability`` is the smaller one (some papers average them instead; both parts are
-  reported).
+  reported). The ratio does not depend on the path's amplitude: a near-static output
+  (a virtual tripod) is scored by its residual wobble against itself, and a constant
+  pan scores below 1 (the DFT's periodic extension of a ramp has a jump), e.g. 0.899
+  for a pure ramp of 35 samples.
+- **Path acceleration** (a scale-aware complement, not from [1]_): the root mean
+  square of the second differences of the same chained path, the translation
+  ``(P_t[0, 2], P_t[1, 2])`` in pixels per frame^2 (``acceleration_translation``) and
+  the rotation angle in degrees per frame^2 (``acceleration_rotation``); the second
+  derivative that the L1-optimal path minimises [2]_. A constant pan scores 0, and
+  residual jitter raises it in absolute units whatever else the path does.
 - **ITF** (inter-frame transformation fidelity): mean PSNR (8-bit peak) between
   consecutive stabilized frames, gray, over the whole frame.
 
@@ -34,6 +44,8 @@ References
 ----------
 .. [1] S. Liu, L. Yuan, P. Tan, J. Sun, "Bundled camera paths for video stabilization",
    ACM Transactions on Graphics 32(4), 2013 (SIGGRAPH), section 6.
+.. [2] M. Grundmann, V. Kwatra, I. Essa, "Auto-directed video stabilization with robust
+   L1 optimal camera paths", CVPR 2011.
 """
 
 from __future__ import annotations
@@ -52,6 +64,7 @@ __all__ = [
     "evaluate_stabilization",
     "largest_valid_rectangle",
     "low_frequency_ratio",
+    "path_acceleration",
 ]
 
 
@@ -65,6 +78,8 @@ class StabilizationMetrics:
     stability: float
     stability_translation: float
     stability_rotation: float
+    acceleration_translation: float
+    acceleration_rotation: float
     itf_psnr: float
     num_frames: int
 
@@ -135,18 +150,33 @@ def border_mask(frame: np.ndarray, *, black_level: int = 12) -> np.ndarray:
 
 
 def low_frequency_ratio(signal: np.ndarray, *, num_low: int = 5) -> float:
-    """Energy of Fourier components 1..num_low over components 1..T/2 (DC excluded).
+    """Energy of Fourier components 1..num_low over components 1..floor((n-1)/2).
 
-    Returns 1 for a signal with no energy outside DC (perfectly constant motion).
+    DC and, for an even length n, the Nyquist term are left out (the shared
+    evaluation code: DFT, DC deleted, the first half of the rest kept). Returns 1 for a
+    signal with no energy outside DC (perfectly constant motion).
     """
     x = np.asarray(signal, dtype=np.float64)
     if len(x) < 3:
         return float("nan")
     spec = np.abs(np.fft.rfft(x)) ** 2
-    total = spec[1:].sum()
+    band = spec[1 : (len(x) - 1) // 2 + 1]
+    total = band.sum()
     if total <= 1e-20 * max(1.0, spec[0]):
         return 1.0
-    return float(spec[1 : 1 + num_low].sum() / total)
+    return float(band[:num_low].sum() / total)
+
+
+def path_acceleration(signal: np.ndarray) -> float:
+    """Root mean square of the second differences of a path, (n,) or (n, d).
+
+    For a vector path the norm of each second difference is taken. NaN below 3 samples.
+    """
+    x = np.asarray(signal, dtype=np.float64)
+    if len(x) < 3:
+        return float("nan")
+    d2 = np.diff(x.reshape(len(x), -1), 2, axis=0)
+    return float(np.sqrt(np.mean(np.sum(d2**2, axis=1))))
 
 
 def _gray(frame: np.ndarray) -> np.ndarray:
@@ -200,7 +230,7 @@ def evaluate_stabilization(
         num_frames = check_int(num_frames, "num_frames", minimum=3)
     orig_iter = iter(VideoReader(original))
     est = CameraMotionEstimator("homography", threshold=2.0, max_features=400, seed=seed)
-    trans, rot, psnrs, crops, areas, dists = [], [], [], [], [], []
+    xy, rot, psnrs, crops, areas, dists = [], [], [], [], [], []
     path = np.eye(3)
     prev_gray = None
     count = 0
@@ -217,7 +247,7 @@ def evaluate_stabilization(
             # g maps frame t to t-1; chain the frame-(t-1)-to-t motions
             path = np.linalg.inv(g) @ path
             path /= path[2, 2]
-            trans.append(np.hypot(path[0, 2], path[1, 2]))
+            xy.append((path[0, 2], path[1, 2]))
             rot.append(np.arctan2(path[1, 0], path[0, 0]))
             mse = float(np.mean((gray - prev_gray) ** 2))
             psnrs.append(10 * np.log10(255.0**2 / max(mse, 1e-10)))
@@ -249,8 +279,10 @@ def evaluate_stabilization(
         raise ValueError(f"{str(original)!r} has more frames than {str(stabilized)!r}")
     if count < 3:
         raise ValueError(f"videos must have at least 3 frames to evaluate; got {count}")
-    s_tr = low_frequency_ratio(np.array(trans))
-    s_rot = low_frequency_ratio(np.array(rot))
+    xy = np.array(xy)
+    rot = np.unwrap(np.array(rot))
+    s_tr = low_frequency_ratio(np.hypot(xy[:, 0], xy[:, 1]))
+    s_rot = low_frequency_ratio(rot)
     return StabilizationMetrics(
         cropping_scale=float(np.mean(crops)),
         cropping_area=float(np.mean(areas)),
@@ -258,6 +290,8 @@ def evaluate_stabilization(
         stability=float(min(s_tr, s_rot)),
         stability_translation=float(s_tr),
         stability_rotation=float(s_rot),
+        acceleration_translation=path_acceleration(xy),
+        acceleration_rotation=path_acceleration(np.degrees(rot)),
         itf_psnr=float(np.mean(psnrs)),
         num_frames=count,
     )
