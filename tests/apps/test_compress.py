@@ -97,6 +97,13 @@ def test_sprites_round_trip(tmp_path):
     )
     decoded = list(decompress_video(out))
     assert [s.kind for s in res.frames] == ["R"] * 4
+    assert [s.index for s in res.frames] == [0, 1, 2, 3]
+    # a full group inside the stream and a shorter one at its end
+    two = compress_video(
+        frames, tmp_path / "g.m4c", mode="sprites", gop=3, num_layers=2, flow_method="lucas-kanade"
+    )
+    assert [s.index for s in two.frames] == [0, 1, 2, 3]
+    assert [s.kind for s in two.frames] == ["R", "R", "R", "I"]
     got = [psnr(a, b) for a, b in zip(frames, decoded, strict=True)]
     np.testing.assert_allclose(got, [s.psnr for s in res.frames], rtol=1e-9)
     assert min(got) > 30.0

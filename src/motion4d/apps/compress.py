@@ -473,6 +473,8 @@ def compress_video(
                     f"frame {state['count']} has shape {arr.shape}; the first had {shape}"
                 )
             if grouped:
+                if not state["group"]:
+                    state["group_start"] = state["count"]
                 state["group"].append(arr)
                 if len(state["group"]) == gop:
                     stats += _encode_group(fh, state, step, sprite)
@@ -547,7 +549,7 @@ def _encode_frame(fh, frame, state, mode, step, gop, search_radius) -> FrameStat
 def _encode_group(fh, state, step, sprite) -> list[FrameStats]:
     chunk = np.stack(state["group"])
     state["group"] = []
-    start = state["count"] + 1 - len(chunk)
+    start = state["group_start"]
     h, w = chunk.shape[1:3]
     if len(chunk) == 1:
         planes = rgb_to_planes(chunk[0])
