@@ -194,6 +194,7 @@ def main() -> None:
         "--clips", default="synthetic,shaky_walk.mp4,realshort.mp4", help="comma-separated"
     )
     ap.add_argument("--no-speed", action="store_true", help="skip the speed-given-motion run")
+    ap.add_argument("--only", default="", help="run only the methods whose name contains this")
     args = ap.parse_args()
 
     tmp = Path(tempfile.mkdtemp(prefix="m4d_stab_"))
@@ -236,7 +237,7 @@ def main() -> None:
     for clip_name, src in clips.items():
         n_in = sum(1 for _ in VideoReader(src))
         for peer, fn in peers.items():
-            if fn is ideal and src != synth:
+            if (fn is ideal and src != synth) or args.only not in peer:
                 continue
             dst = tmp / f"{abs(hash((clip_name, peer)))}.mp4"
             try:

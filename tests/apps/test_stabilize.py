@@ -86,3 +86,34 @@ def test_bad_input():
         stab.push(np.zeros((20, 22, 3), np.uint8), np.eye(3))
     with pytest.raises(ValueError, match="motion"):
         stab.push(np.zeros((20, 20, 3), np.uint8), np.full((3, 3), np.nan))
+
+
+@pytest.mark.parametrize("smoothing", ["l1", "gaussian"])
+def test_fill_border_comes_from_the_scene(smoothing):
+    """Fill-mode borders show the scene at the output camera (taken from the next frames)."""
+    import dataclasses
+
+    v = make_shaky_video(
+        height=96, width=128, num_frames=30, shift_jitter=3.0, moving_object=False, rng=7
+    )
+    out = list(
+        stabilize_frames(
+            iter(v), motions=v.motions, smoothing=smoothing, sigma=6.0, window=20, lookahead=8
+        )
+    )
+    warps = np.array([o.warp for o in out])
+    truth = dataclasses.replace(v, cameras=v.cameras @ warps)  # the scene seen by the output
+    w, h = v.width, v.height
+    ys, xs = np.mgrid[0:h, 0:w]
+    pix = np.stack([xs, ys, np.ones_like(xs)], axis=-1).reshape(-1, 3).astype(float)
+    errors, border = [], 0
+    for t in range(5):  # the first frames: no earlier output to fill from
+        src = pix @ warps[t].T
+        src = src[:, :2] / src[:, 2:]
+        outside = ((src < -0.5) | (src > [w - 0.5, h - 0.5])).any(axis=1).reshape(h, w)
+        outside[:3], outside[-3:], outside[:, :3], outside[:, -3:] = False, False, False, False
+        border += outside.sum()
+        diff = out[t].image.astype(float) - truth.frame(t).astype(float)
+        errors.append(np.abs(diff)[outside].ravel())
+    assert border > 100  # the test has borders to fill
+    assert np.mean(np.concatenate(errors)) < 3.0  # (filled from the current frame: 11 to 13)

@@ -6,12 +6,14 @@ points by LO-RANSAC (`motion4d.geometry.lo_ransac`) with a similarity, affine or
 homography model, so points on independently moving objects are rejected as outliers.
 The path is smoothed by a Gaussian filter or by the L1-optimal camera path of
 Grundmann, Kwatra and Essa [1]_ (`motion4d.apps.camera_path`), and each frame is warped
-by its update transform ``B_t``. Borders are either warped in full and filled from the
-previous stabilized frame (already aligned with the current one in the stabilized
-coordinates: a running mosaic, the full-frame idea of Matsushita et al. [2]_ without
-their motion inpainting), the default, or cropped (the centred crop window of
-`crop_ratio` is scaled back to the full frame; the L1 path keeps it free of black by
-construction, the Gaussian path is shrunk towards the input where it would not be).
+by its update transform ``B_t``. Borders are either warped in full and filled by
+mosaicing (the full-frame idea of Matsushita et al. [2]_ without their motion
+inpainting): from the nearest of the next held input frames that sees the pixel, warped
+into the output by the known path, then from the previous stabilized frame (a running
+mosaic, already aligned in the stabilized coordinates), the default; or cropped (the
+centred crop window of `crop_ratio` is scaled back to the full frame; the L1 path keeps
+it free of black by construction, the Gaussian path is shrunk towards the input where
+it would not be).
 
 Memory is constant in the video length: the L1 path is solved in overlapping windows
 of `window` frames whose first three updates are fixed to the previous window's
@@ -77,6 +79,7 @@ SMOOTHING.register(
 SMOOTHING.register("gaussian", "gaussian", summary="Gaussian low-pass of the camera path")
 
 BORDER_MODES = ("fill", "crop")
+_FILL_FRAMES = 8  # held input frames searched for a fill-mode border, nearest first
 
 
 @dataclass(frozen=True)
@@ -95,9 +98,9 @@ class StabilizeParams:
         of every output frame guaranteed to come from the current input frame (the L1
         path's inclusion constraint), the rest being filled.
     border : {"fill", "crop"}, default "fill"
-        Warp the whole frame and fill what falls outside the input from the previous
-        stabilized frame (already aligned in the stabilized coordinates: a running
-        mosaic), or scale the crop window up to the frame.
+        Warp the whole frame and fill what falls outside the input from the next held
+        input frames (nearest first), then from the previous stabilized frame (a
+        running mosaic); or scale the crop window up to the frame.
     sigma : float, default 15
         Gaussian smoothing, frames (look-ahead ``ceil(3 sigma)``).
     window : int, default 60
@@ -218,8 +221,32 @@ class CameraMotionEstimator:
         return np.eye(3)
 
 
+def _warp_valid(frame: np.ndarray, warp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`frame` resampled at ``warp @ [x, y, 1]`` and the mask of pixels inside it."""
+    import cv2
+
+    h, w = frame.shape[:2]
+    m = np.asarray(warp, dtype=np.float64)
+    if np.abs(m[2, :2]).max() < 1e-12:
+        a = m[:2] / m[2, 2]
+
+        def do(img, interp):
+            return cv2.warpAffine(img, a, (w, h), flags=interp | cv2.WARP_INVERSE_MAP)
+    else:
+
+        def do(img, interp):
+            return cv2.warpPerspective(img, m, (w, h), flags=interp | cv2.WARP_INVERSE_MAP)
+
+    out = do(frame, cv2.INTER_LINEAR)
+    return out, do(np.full((h, w), 255, np.uint8), cv2.INTER_NEAREST) > 0
+
+
 def warp_frame(
-    frame: np.ndarray, warp: np.ndarray, *, fill_from: np.ndarray | None = None
+    frame: np.ndarray,
+    warp: np.ndarray,
+    *,
+    fill_from: np.ndarray | None = None,
+    neighbours: Iterable[tuple[np.ndarray, np.ndarray]] = (),
 ) -> np.ndarray:
     """Resample `frame` at ``warp @ [x, y, 1]`` for every output pixel (x, y).
 
@@ -229,31 +256,29 @@ def warp_frame(
     warp : ndarray of shape (3, 3)
         Output pixel coordinates to input pixel coordinates.
     fill_from : ndarray of shape (H, W, 3), optional
-        Pixels that fall outside the input are taken from this image (else black).
+        Pixels that fall outside the input (and outside every neighbour) are taken
+        from this image (else black).
+    neighbours : iterable of (frame, warp)
+        Other input frames with the warp from the same output coordinates into each;
+        pixels outside `frame` are taken from the first neighbour that sees them,
+        before `fill_from` (mosaicing from neighbouring frames, Matsushita et al.).
 
     Returns
     -------
     ndarray of shape (H, W, 3), uint8
     """
-    import cv2
-
-    h, w = frame.shape[:2]
-    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-    m = np.asarray(warp, dtype=np.float64)
-    affine = np.abs(m[2, :2]).max() < 1e-12
-    if affine:
-
-        def do(img, interp, value):
-            return cv2.warpAffine(img, m[:2] / m[2, 2], (w, h), flags=interp, borderValue=value)
-    else:
-
-        def do(img, interp, value):
-            return cv2.warpPerspective(img, m, (w, h), flags=interp, borderValue=value)
-
-    out = do(frame, flags, (0, 0, 0))
+    out, valid = _warp_valid(frame, warp)
+    if fill_from is None and not neighbours:
+        return out
+    hole = ~valid
+    for other, w in neighbours:
+        if not hole.any():
+            break
+        img, seen = _warp_valid(other, w)
+        take = hole & seen
+        out[take] = img[take]
+        hole &= ~take
     if fill_from is not None:
-        valid = do(np.full((h, w), 255, np.uint8), cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP, 0)
-        hole = valid == 0
         out[hole] = fill_from[hole]
     return out
 
@@ -373,9 +398,17 @@ class Stabilizer:
         lookahead = p.lookahead if p.lookahead is not None else p.window // 2
         end = s + len(updates) if final else s + len(updates) - lookahead
         out = []
+        motions = self._motions
         while self._pending and self._pending[0][0] < end:
             idx, img = self._pending.popleft()
-            out.append(self._render(idx, img, updates[idx - s]))
+
+            def to_frame(j, idx=idx):  # frame idx to frame j > idx: (F_{idx+1} .. F_j)^-1
+                acc = np.eye(3)
+                for f in motions[idx - s + 1 : j - s + 1]:
+                    acc = np.linalg.solve(f, acc)
+                return acc
+
+            out.append(self._render(idx, img, updates[idx - s], to_frame))
         if not final:
             new_start = end - 3
             self._fixed = updates[new_start - s : end - s]
@@ -395,8 +428,13 @@ class Stabilizer:
         while self._pending and (final or self._pending[0][0] + r <= newest):
             idx, img = self._pending.popleft()
             path = np.array(self._path)
-            b = gaussian_path_updates(path, sigma=self.params.sigma, centre=idx - self._path_start)
-            out.append(self._render(idx, img, b))
+            ps = self._path_start
+            b = gaussian_path_updates(path, sigma=self.params.sigma, centre=idx - ps)
+
+            def to_frame(j, idx=idx, path=path, ps=ps):  # frame idx to frame j: C_j^-1 C_idx
+                return np.linalg.solve(path[j - ps], path[idx - ps])
+
+            out.append(self._render(idx, img, b, to_frame))
             # keep the path from idx + 1 - r on, re-anchored at its first frame
             while self._path_start < idx + 1 - r:
                 self._path.popleft()
@@ -407,7 +445,19 @@ class Stabilizer:
         return out
 
     # -- output --------------------------------------------------------------
-    def _render(self, index: int, image: np.ndarray, update: np.ndarray) -> StabilizedFrame:
+    def _render(
+        self,
+        index: int,
+        image: np.ndarray,
+        update: np.ndarray,
+        to_frame: Callable[[int], np.ndarray] | None = None,
+    ) -> StabilizedFrame:
+        """Warp one frame; in fill mode the border comes from the next held frames.
+
+        `to_frame(j)` maps frame `index` to a later held frame j. Border pixels are
+        taken from the nearest of the next `_FILL_FRAMES` held input frames that sees
+        them, then from the previous stabilized frame.
+        """
         p = self.params
         h, w = self._shape
         if p.border == "crop":
@@ -421,7 +471,9 @@ class Stabilizer:
         else:
             warp = np.asarray(update, dtype=np.float64)
             fill = self._last if self._last is not None else image
-            result = warp_frame(image, warp, fill_from=fill)
+            ahead = [] if to_frame is None else list(self._pending)[:_FILL_FRAMES]
+            neighbours = ((img, to_frame(j) @ warp) for j, img in ahead)
+            result = warp_frame(image, warp, fill_from=fill, neighbours=neighbours)
             self._last = result
         return StabilizedFrame(index, result, warp)
 
