@@ -19,8 +19,10 @@ the registry `PREDICTIONS`:
     segmented into motion layers (`motion4d.segment.video.segment_video`), each
     layer's appearance (a sprite on a reference canvas), opacity mask and
     per-frame affine transform are fitted by `motion4d.segment.sprites.fit_sprites`;
-    the sprites are intra-coded once per group, the masks and transforms stored,
-    and every frame is predicted by composing the decoded sprites.
+    the sprites are intra-coded once per group, the masks stored and the
+    transforms coded as sprite trajectories (the canvas corners in every frame,
+    1/16 pixel, as MPEG-4 Visual's sprite warping points), and every frame is
+    predicted by composing the decoded sprites.
 ``difference``
     Frame differencing: the previous decoded frame (zero motion).
 ``none``
@@ -87,7 +89,8 @@ __all__ = [
     "read_codec_header",
 ]
 
-CODEC_VERSION = 1
+CODEC_VERSION = 2
+_TRAJECTORY_UNIT = 16  # sprite trajectories in 1/16 pixel
 _MAGIC = b"M4DCODEC"
 _DEFAULT_GOP = {"blocks": 30, "difference": 30, "none": 1, "sprites": 16}
 
@@ -328,19 +331,60 @@ def _sprite_side_info(model, step: float, size: tuple[int, int], tables):
         lv, dec = _code(planes, _flat(planes), step)
         levels += lv
         decoded.append(planes_to_rgb(dec, *canvas))
-    transforms = model.transforms.astype(np.float32)
     meta = {"layers": num, "order": list(map(int, model.order)), "margin": int(model.margin)}
     meta["step"] = step
-    meta.update({"canvas": list(map(int, canvas)), "frames": int(transforms.shape[1])})
+    meta.update({"canvas": list(map(int, canvas)), "frames": int(model.transforms.shape[1])})
+    coded, transforms = _pack_trajectories(model.transforms, canvas, int(model.margin))
     parts = [
         json.dumps(meta).encode(),
-        lzma.compress(transforms.tobytes()),
+        coded,
         lzma.compress(np.packbits(masks).tobytes()),
         pack_levels(levels, tables),
     ]
     bits = entropy_bits(levels) + 8.0 * sum(len(p) for p in parts[:3])
     pred = _compose(np.stack(decoded), masks, transforms, meta, size)
     return parts, bits, pred
+
+
+def _canvas_corners(canvas: tuple[int, int], margin: int) -> np.ndarray:
+    """The canvas corners in frame-0 coordinates (the domain of the layer transforms)."""
+    hc, wc = canvas
+    return np.array([[0.0, 0.0], [wc, 0.0], [0.0, hc], [wc, hc]]) - margin
+
+
+def _corners_to_transforms(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Homographies (L, T, 3, 3) mapping `corners` (4, 2) onto `points` (L, T, 4, 2)."""
+    import cv2
+
+    src = corners.astype(np.float32)
+    out = np.empty((*points.shape[:2], 3, 3))
+    for idx in np.ndindex(*points.shape[:2]):
+        out[idx] = cv2.getPerspectiveTransform(src, points[idx].astype(np.float32))
+    return out
+
+
+def _pack_trajectories(transforms, canvas, margin) -> tuple[bytes, np.ndarray]:
+    """Sprite trajectories: the positions of the canvas corners in every frame, 1/16 pixel.
+
+    As MPEG-4 Visual codes the warping of a sprite by the trajectories of its
+    reference points (ISO/IEC 14496-2, sprite coding) rather than by the
+    transform's entries: each layer's four canvas corners, mapped into every frame,
+    are rounded to 1/16 pixel relative to their frame-0 position, differenced over
+    time and packed (`pack_integers`). Returns the bytes and the decoded transforms
+    (the encoder predicts with those, as the decoder will).
+    """
+    tr = np.asarray(transforms, np.float64)
+    corners = _canvas_corners(canvas, margin)
+    h = np.einsum("ltij,kj->ltki", tr, np.c_[corners, np.ones(4)])
+    q = np.round((h[..., :2] / h[..., 2:3] - corners) * _TRAJECTORY_UNIT).astype(np.int64)
+    decoded = q / _TRAJECTORY_UNIT + corners
+    return pack_integers(np.diff(q, axis=1, prepend=0)), _corners_to_transforms(decoded, corners)
+
+
+def _unpack_trajectories(data, num, frames, canvas, margin) -> np.ndarray:
+    corners = _canvas_corners(canvas, margin)
+    deltas = unpack_integers(data, num * frames * 8).reshape(num, frames, 4, 2)
+    return _corners_to_transforms(np.cumsum(deltas, axis=1) / _TRAJECTORY_UNIT + corners, corners)
 
 
 def _compose(app8, masks, transforms, meta, size) -> np.ndarray:
@@ -361,7 +405,7 @@ def _read_sprite_group(parts: list[bytes], size: tuple[int, int], tables) -> np.
     meta = json.loads(parts[0])
     step = float(meta["step"])
     num, (hc, wc), nt = meta["layers"], meta["canvas"], meta["frames"]
-    transforms = np.frombuffer(lzma.decompress(parts[1]), np.float32).reshape(num, nt, 3, 3)
+    transforms = _unpack_trajectories(parts[1], num, nt, (hc, wc), int(meta["margin"]))
     bits = np.unpackbits(np.frombuffer(lzma.decompress(parts[2]), np.uint8))
     masks = bits[: num * hc * wc].reshape(num, hc, wc).astype(bool)
     probe = rgb_to_planes(np.zeros((hc, wc, 3), np.uint8))
