@@ -80,4 +80,4 @@ def eval_stabilization_command(
         typer.echo(json.dumps(m.as_dict(), indent=2))
         return
     for key, value in m.as_dict().items():
-        typer.echo(f"{key:<22} {value:.4f}" if isinstance(value, float) else f"{key:<22} {value}")
+        typer.echo(f"{key:<24} {value:.4f}" if isinstance(value, float) else f"{key:<24} {value}")
