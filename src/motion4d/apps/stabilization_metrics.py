@@ -18,7 +18,12 @@ Definitions (the literature's implementations disagree, so they are exact here):
 - **Distortion** [1]_: ``min_t sigma_min(A_t) / sigma_max(A_t)`` (singular values of
   A_t; 1 means no anisotropic scaling or shear), the worst frame.
 - **Stability** [1]_: the inter-frame homographies G_t of the stabilized video (KLT
-  tracks, LO-RANSAC) are chained into the camera path ``P_t = G_t P_{t-1}``; its
+  tracks, LO-RANSAC) are chained into the camera path ``P_t = A_t P_{t-1}``, where A_t
+  is the affine part of G_t (its last row set to (0, 0, 1)). Chaining the full
+  homographies drifts into perspective on long handheld clips (on 150 frames of
+  shaky_walk the chained path's projective terms change the scale by more than 50 %
+  across the frame from frame 44 on, after inter-frame terms of a few per cent), and
+  then the translation entries of the normalised path mean nothing. Its
   translation signal is ``|(P_t[0, 2], P_t[1, 2])|`` and its rotation signal
   ``atan2(P_t[1, 0], P_t[0, 0])`` (the angle of the linear part; DIFRINT's released code
   read the wrong entry). For each signal of n samples the energy of the 2nd to 6th
@@ -244,9 +249,10 @@ def evaluate_stabilization(
         g = est.update(frame)
         gray = _gray(frame)
         if t:
-            # g maps frame t to t-1; chain the frame-(t-1)-to-t motions
-            path = np.linalg.inv(g) @ path
-            path /= path[2, 2]
+            # g maps frame t to t-1; chain the affine parts of the frame-(t-1)-to-t motions
+            a = g / g[2, 2]
+            a[2] = (0.0, 0.0, 1.0)
+            path = np.linalg.inv(a) @ path
             xy.append((path[0, 2], path[1, 2]))
             rot.append(np.arctan2(path[1, 0], path[0, 0]))
             mse = float(np.mean((gray - prev_gray) ** 2))
