@@ -194,6 +194,7 @@ def main() -> None:
         "--clips", default="synthetic,shaky_walk.mp4,realshort.mp4", help="comma-separated"
     )
     ap.add_argument("--no-speed", action="store_true", help="skip the speed-given-motion run")
+    ap.add_argument("--only", default="", help="run only the methods whose name contains this")
     args = ap.parse_args()
 
     tmp = Path(tempfile.mkdtemp(prefix="m4d_stab_"))
@@ -229,14 +230,14 @@ def main() -> None:
         "vidstab (opencv<5 venv)": lambda s, d: run_vidstab(s, d, args.vidstab_python),
     }
     print(
-        "| clip | method | stability (min) | translation | rotation | cropping scale "
-        "| cropping area | distortion | ITF PSNR dB | fps |"
+        "| clip | method | stability (min) | translation | rotation | accel. px/f^2 "
+        "| accel. deg/f^2 | cropping scale | cropping area | distortion | ITF PSNR dB | fps |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for clip_name, src in clips.items():
         n_in = sum(1 for _ in VideoReader(src))
         for peer, fn in peers.items():
-            if fn is ideal and src != synth:
+            if (fn is ideal and src != synth) or args.only not in peer:
                 continue
             dst = tmp / f"{abs(hash((clip_name, peer)))}.mp4"
             try:
@@ -254,12 +255,13 @@ def main() -> None:
             except Exception as err:  # a peer that cannot run is reported, not fatal
                 print(
                     f"| {clip_name} | {peer} | not run: {type(err).__name__}: "
-                    f"{str(err).splitlines()[0][:80]} | | | | | | | |"
+                    f"{str(err).splitlines()[0][:80]} | | | | | | | | | |"
                 )
                 continue
             print(
                 f"| {clip_name} | {peer} | {m.stability:.3f} | {m.stability_translation:.3f} "
-                f"| {m.stability_rotation:.3f} | {m.cropping_scale:.3f} | {m.cropping_area:.3f} "
+                f"| {m.stability_rotation:.3f} | {m.acceleration_translation:.2f} "
+                f"| {m.acceleration_rotation:.3f} | {m.cropping_scale:.3f} | {m.cropping_area:.3f} "
                 f"| {m.distortion:.3f} | {m.itf_psnr:.2f} | {fps:.1f} |",
                 flush=True,
             )
