@@ -87,6 +87,24 @@ def test_dynamic3d_follows_translation(blob_scene, tmp_path):
         model.render(scene.cameras[0], 1.5)
 
 
+@pytest.mark.parametrize("iters", [40, 80])
+def test_dynamic3d_second_time_gets_the_whole_motion(blob_scene, iters):
+    # the second time has no velocity to extrapolate from: started at the first time's
+    # centres, its few steps recovered a sixth to a third of the 2 px motion (0.023 and
+    # 0.056 of 0.15) and later times inherited the shortfall; the lifted optical flow
+    # starts it at the motion
+    scene, _ = blob_scene
+    fit = MODELS.get("dynamic3d").function.fit
+    model = fit(scene, iters=iters, init="points", seed=0, first_fraction=0.5)
+    np.testing.assert_allclose(_displacement(model, 0.5), 0.5 * SHIFT, atol=0.02)
+    np.testing.assert_allclose(_displacement(model, 1.0), SHIFT, atol=0.02)
+
+
+def test_dynamic3d_rejects_unknown_motion_init(blob_scene):
+    with pytest.raises(ValueError, match="motion_init"):
+        MODELS.get("dynamic3d").function.fit(blob_scene[0], iters=2, motion_init="guess")
+
+
 def test_gauss4d_follows_translation(blob_scene, tmp_path):
     scene, pts = blob_scene
     model = MODELS.get("gauss4d").function.fit(scene, iters=300, init="points", seed=0)

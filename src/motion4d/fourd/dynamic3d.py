@@ -55,7 +55,10 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from motion4d._validate import check_choice
+from motion4d.fourd.data import SceneData
 from motion4d.fourd.fitting import FitConfig, Progress, fit_static, run_fit, scene_extent
+from motion4d.fourd.flow_lift import lift_flow
 from motion4d.fourd.gaussians import Gaussians
 from motion4d.fourd.initialization import initial_points, sequence_points
 from motion4d.fourd.model import MODELS, Model4D
@@ -154,6 +157,66 @@ def _pixel_size(means: np.ndarray, cameras: tuple[Camera, ...]) -> float:
     if not zs:
         return 1.0
     return float(np.median(zs) / np.median(fs))
+
+
+def _flow_start(
+    prev: Gaussians,
+    before: SceneData,
+    after: SceneData,
+    fallback: Tensor,
+    neighbours: Tensor,
+    weights: Tensor,
+    background: Tensor,
+) -> Tensor:
+    """Centres at a new time: the previous ones moved by the flow of each camera.
+
+    The optical flow (`motion4d.flow.estimate_flow`, occlusions removed by the
+    forward-backward check) of every camera seen at both times is lifted to 3D
+    displacements of the previous centres (`motion4d.fourd.flow_lift.lift_flow`; a
+    centre counts in a camera where it lies on the rendered surface, within three of
+    its standard deviations). Centres no camera sees take the weighted mean
+    displacement of their seen neighbours; those with none keep `fallback` (the
+    constant-velocity prediction).
+    """
+    from motion4d.flow import estimate_flow, occlusion_mask
+
+    pairs = [
+        (i, int(np.flatnonzero(after.views == v)[0]))
+        for i, v in enumerate(before.views)
+        if v >= 0 and (after.views == v).sum() == 1
+    ]
+    if not pairs:
+        return fallback
+    flows, depths = [], []
+    with torch.no_grad():
+        for i, j in pairs:
+            fw = estimate_flow(before.images[i], after.images[j])
+            bw = estimate_flow(after.images[j], before.images[i])
+            fw[occlusion_mask(fw, bw)] = np.nan
+            out = prev.render(before.cameras[i], background=background)
+            depth = out.depth.numpy().astype(np.float64)
+            depth[out.alpha.numpy() < 0.5] = np.nan
+            flows.append(fw)
+            depths.append(depth)
+    means = prev.params["means"].detach().numpy().astype(np.float64)
+    sigma = torch.exp(prev.params["scales"]).max(dim=1).values.numpy().astype(np.float64)
+    disp, seen = lift_flow(
+        means,
+        [before.cameras[i] for i, _ in pairs],
+        [after.cameras[j] for _, j in pairs],
+        np.stack(flows),
+        depths=np.stack(depths),
+        depth_tol=3 * sigma,
+    )
+    nb, w = neighbours.numpy(), weights.numpy().astype(np.float64)
+    ws = w * seen[nb]
+    total = ws.sum(axis=1)
+    fill = ~seen & (total > 0)
+    disp[fill] = np.einsum("nk,nkc->nc", ws[fill], disp[nb[fill]]) / total[fill, None]
+    out = fallback.clone()
+    moved = seen | fill
+    out[torch.from_numpy(moved)] = torch.from_numpy(means[moved] + disp[moved]).float()
+    return out
 
 
 class DynamicGaussians(Model4D):
@@ -265,6 +328,7 @@ class DynamicGaussians(Model4D):
         lr_quats: float = 2e-3,
         lr_decay: float = 100.0,
         max_gaussians: int = 200_000,
+        motion_init: str = "flow",
     ) -> DynamicGaussians:
         """Fit to a `motion4d.fourd.data.SceneData` with two or more times.
 
@@ -296,7 +360,13 @@ class DynamicGaussians(Model4D):
             Ratio of the first to the last centre rate within each later time (1: a
             constant rate, as in the authors' release of [1]_, which has no schedule).
         max_gaussians : int, default 200000
+        motion_init : {"flow", "velocity"}, default "flow"
+            Start of each later time's centres: the previous centres moved by the
+            optical flow of the cameras, lifted to 3D (`_flow_start`; constant velocity
+            where no camera sees a centre or its neighbours), or [1]_'s constant
+            velocity alone (the second time then starts from the first).
         """
+        check_choice(motion_init, ("flow", "velocity"), "motion_init")
         times = scene.unique_times
         cls.check_scene(scene)
         if not 0 < first_fraction < 1:
@@ -335,6 +405,16 @@ class DynamicGaussians(Model4D):
                     )
                 )
             view = scene.at_time(times[k])
+            if motion_init == "flow":
+                prev = Gaussians(
+                    means_t[-1],
+                    colors_fixed["scales"],
+                    quats_t[-1],
+                    colors_fixed["opacities"],
+                    colors_fixed["sh0"],
+                    colors_fixed["shN"],
+                )
+                m_init = _flow_start(prev, scene.at_time(times[k - 1]), view, m_init, nb, w, bg)
             targets = torch.from_numpy(view.images)
             params = {
                 "means": m_init.clone().requires_grad_(True),
