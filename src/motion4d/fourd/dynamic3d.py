@@ -31,20 +31,29 @@ metre at the pixel size of its setting (about 1/200 m at 3 m); `rotation_weight`
 an eighth of its 4 (rotation residuals are unitless, so pixel scaling does not apply).
 None of them was tuned on the benchmark.
 
-Time sampling
--------------
+Time sampling and the start of each time
+----------------------------------------
 [1]_ fits 30 fps video, where a point moves well under a Gaussian's footprint between
-two times. The second time has no velocity to extrapolate (it starts at the first
-time's centres), so a motion of several pixels per time is only partly recovered by
-its photometric steps and the shortfall is carried on by the constant-velocity
-extrapolation (measured in ``benchmarks/RESULTS.md``: at 13 times and 96 px, half the
-displacement at the second time, 94 % by the last). Sample the video densely enough
-that objects move about a pixel per time.
+two times, and starts each time by constant velocity. The second time has no velocity
+to extrapolate (it starts at the first time's centres): with a motion of several pixels
+per time its photometric steps recovered only part of it and the constant-velocity
+extrapolation carried the shortfall on (at 13 times and 96 px, half the displacement at
+the second time, 94 % by the last; ``benchmarks/RESULTS.md``). By default
+(``motion_init="flow"``) each later time therefore starts from the previous centres
+moved by the optical flow of every camera seen at both times, lifted to 3D by least
+squares over the cameras (`motion4d.fourd.flow_lift.lift_flow`, scene flow from optical
+flow as in Vedula et al. [2]_), with constant velocity kept for the rotations and for
+centres that no camera sees (hidden centres take their neighbours' displacement first).
+The photometric steps and the priors then refine that start. ``motion_init="velocity"``
+is [1]_'s start alone. Scenes with one camera per time (each time seen from a camera
+the previous time did not use) have no flow pair and keep constant velocity.
 
 References
 ----------
 .. [1] J. Luiten, G. Kopanas, B. Leibe, D. Ramanan, "Dynamic 3D Gaussians: Tracking by
    Persistent Dynamic View Synthesis", 3DV 2024.
+.. [2] S. Vedula, S. Baker, P. Rander, R. Collins, T. Kanade, "Three-Dimensional Scene
+   Flow", IEEE TPAMI 27(3), 2005.
 """
 
 from __future__ import annotations
@@ -362,7 +371,7 @@ class DynamicGaussians(Model4D):
         max_gaussians : int, default 200000
         motion_init : {"flow", "velocity"}, default "flow"
             Start of each later time's centres: the previous centres moved by the
-            optical flow of the cameras, lifted to 3D (`_flow_start`; constant velocity
+            optical flow of the cameras, lifted to 3D (module docstring; constant velocity
             where no camera sees a centre or its neighbours), or [1]_'s constant
             velocity alone (the second time then starts from the first).
         """
