@@ -176,6 +176,7 @@ def _flow_start(
     neighbours: Tensor,
     weights: Tensor,
     background: Tensor,
+    passes: int = 2,
 ) -> Tensor:
     """Centres at a new time: the previous ones moved by the flow of each camera.
 
@@ -185,10 +186,13 @@ def _flow_start(
     centre counts in a camera where it lies on the rendered surface, within three of
     its standard deviations). Centres no camera sees take the weighted mean
     displacement of their seen neighbours; those with none keep `fallback` (the
-    constant-velocity prediction).
+    constant-velocity prediction). Each further pass renders the moved centres in the
+    new time's cameras and lifts the flow from those renders to the new images (the
+    residual motion: the variational flow's smoothing shortens small moving objects'
+    flow by about a tenth, measured on the synthetic rigid scene); a pass is kept only
+    when it lowers the L1 error of those renders (a poor first-time fit renders too
+    badly to measure a residual).
     """
-    from motion4d.flow import estimate_flow, occlusion_mask
-
     pairs = [
         (i, int(np.flatnonzero(after.views == v)[0]))
         for i, v in enumerate(before.views)
@@ -196,36 +200,77 @@ def _flow_start(
     ]
     if not pairs:
         return fallback
+    p = prev.params
+    sources = [before.images[i] for i, _ in pairs]
+    src_cams = [before.cameras[i] for i, _ in pairs]
+    dst_cams = [after.cameras[j] for _, j in pairs]
+    targets = [after.images[j] for _, j in pairs]
+
+    def moved_by(g: Gaussians, disp: np.ndarray, moved: np.ndarray, start: Tensor) -> Tensor:
+        out = start.clone()
+        sel = torch.from_numpy(moved)
+        out[sel] = g.params["means"][sel] + torch.from_numpy(disp[moved]).float()
+        return out
+
+    def at(means: Tensor) -> Gaussians:
+        return Gaussians(means, p["scales"], p["quats"], p["opacities"], p["sh0"], p["shN"])
+
+    def error(means: Tensor) -> float:
+        g = at(means)
+        with torch.no_grad():
+            return sum(
+                float(
+                    (g.render(c, background=background).color - torch.from_numpy(im)).abs().mean()
+                )
+                for c, im in zip(dst_cams, targets, strict=True)
+            )
+
+    g = at(p["means"].detach())
+    disp, moved = _lift_pass(
+        g, sources, src_cams, dst_cams, targets, neighbours, weights, background
+    )
+    current = moved_by(g, disp, moved, fallback)
+    best = error(current) if passes > 1 else 0.0
+    for _ in range(1, passes):
+        g = at(current)
+        disp, moved = _lift_pass(
+            g, None, dst_cams, dst_cams, targets, neighbours, weights, background
+        )
+        refined = moved_by(g, disp, moved, current)
+        err = error(refined)
+        if err >= best:  # the renders are not good enough to measure the residual motion
+            break
+        current, best = refined, err
+    return current
+
+
+def _lift_pass(g, sources, src_cams, dst_cams, targets, neighbours, weights, background):
+    """One lifting of the flow from `sources` (None: renders of `g`) to `targets`."""
+    from motion4d.flow import estimate_flow, occlusion_mask
+
     flows, depths = [], []
     with torch.no_grad():
-        for i, j in pairs:
-            fw = estimate_flow(before.images[i], after.images[j])
-            bw = estimate_flow(after.images[j], before.images[i])
+        for c, cam in enumerate(src_cams):
+            out = g.render(cam, background=background)
+            src = out.color.clamp(0, 1).numpy() if sources is None else sources[c]
+            fw = estimate_flow(src, targets[c])
+            bw = estimate_flow(targets[c], src)
             fw[occlusion_mask(fw, bw)] = np.nan
-            out = prev.render(before.cameras[i], background=background)
             depth = out.depth.numpy().astype(np.float64)
             depth[out.alpha.numpy() < 0.5] = np.nan
             flows.append(fw)
             depths.append(depth)
-    means = prev.params["means"].detach().numpy().astype(np.float64)
-    sigma = torch.exp(prev.params["scales"]).max(dim=1).values.numpy().astype(np.float64)
+    means = g.params["means"].detach().numpy().astype(np.float64)
+    sigma = torch.exp(g.params["scales"]).max(dim=1).values.numpy().astype(np.float64)
     disp, seen = lift_flow(
-        means,
-        [before.cameras[i] for i, _ in pairs],
-        [after.cameras[j] for _, j in pairs],
-        np.stack(flows),
-        depths=np.stack(depths),
-        depth_tol=3 * sigma,
+        means, src_cams, dst_cams, np.stack(flows), depths=np.stack(depths), depth_tol=3 * sigma
     )
     nb, w = neighbours.numpy(), weights.numpy().astype(np.float64)
     ws = w * seen[nb]
     total = ws.sum(axis=1)
     fill = ~seen & (total > 0)
     disp[fill] = np.einsum("nk,nkc->nc", ws[fill], disp[nb[fill]]) / total[fill, None]
-    out = fallback.clone()
-    moved = seen | fill
-    out[torch.from_numpy(moved)] = torch.from_numpy(means[moved] + disp[moved]).float()
-    return out
+    return disp, seen | fill
 
 
 class DynamicGaussians(Model4D):
