@@ -214,6 +214,18 @@ def test_gauss4d_sequence_start_spans_the_sequence(blob_scene):
     assert np.median(np.abs(t_std - np.sqrt(1.0 / 5.0))) < 0.02
 
 
+def test_gauss4d_per_time_start_spans_the_sequence(blob_scene):
+    # before: a temporal deviation of one time step, so each time saw about 1/T of the
+    # start points and the static parts had to be fitted once per time
+    model = MODELS.get("gauss4d").function.fit(blob_scene[0], iters=1, init="points", seed=0)
+    t_std = np.exp(model.params["scales"][:, 3].numpy())
+    assert np.median(np.abs(t_std - np.sqrt(1.0 / 5.0))) < 0.02
+    explicit = MODELS.get("gauss4d").function.fit(
+        blob_scene[0], iters=1, init="points", seed=0, time_scale=0.2
+    )  # in time steps (0.5 here)
+    assert np.median(np.abs(np.exp(explicit.params["scales"][:, 3].numpy()) - 0.1)) < 0.02
+
+
 @pytest.mark.parametrize("bad", [0.5, float("nan"), float("inf")])
 def test_dynamic3d_rejects_bad_lr_decay(blob_scene, bad):
     with pytest.raises(ValueError, match="lr_decay"):

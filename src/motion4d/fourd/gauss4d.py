@@ -235,11 +235,8 @@ class Gauss4D(Model4D):
         time and the fit narrows the Gaussians in time where the scene moves.
         """
         gen = np.random.default_rng(seed)
-        span = float(times[-1] - times[0])
         ts = gen.uniform(times[0], times[-1], len(scene.points))
-        return cls.from_points(
-            scene.points, ts, scene.colors, time_scale=float(np.sqrt(span / 5.0))
-        )
+        return cls.from_points(scene.points, ts, scene.colors, time_scale=_release_scale(times))
 
     def slice_at(self, t: float):
         """`motion4d.fourd.gauss4d_math.Slice4D` of the Gaussians at time `t`."""
@@ -312,7 +309,7 @@ class Gauss4D(Model4D):
         max_gaussians: int = 200_000,
         lr_time: float = 1e-3,
         lr_rotation: float = 5e-3,
-        time_scale: float = 1.0,
+        time_scale: float | None = None,
     ) -> Gauss4D:
         """Fit to a `motion4d.fourd.data.SceneData` (one or more views per time).
 
@@ -325,11 +322,10 @@ class Gauss4D(Model4D):
             ``callback(step, {"loss", "psnr", "num"})``.
         init : str, default "auto"
             Start points per training time (`motion4d.fourd.initialization.initial_points`
-            on that time's images); each starts at its time with a temporal standard
-            deviation of `time_scale` time steps. With one camera per time and no points
-            or depth, the points of the whole sequence instead
-            (`motion4d.fourd.initialization.sequence_points`), at uniform random times
-            with a temporal variance of a fifth of the time span.
+            on that time's images), each at its time with the temporal scale
+            `time_scale`. With one camera per time and no points or depth, the points of
+            the whole sequence instead (`motion4d.fourd.initialization.sequence_points`),
+            at uniform random times with a temporal variance of a fifth of the time span.
         num_init : int, default 20000
             Start points over all times.
         consistency_weight, entropy_weight : float, default 0.01, 0.001
@@ -344,8 +340,14 @@ class Gauss4D(Model4D):
             Adam rate of the two quaternions (five times the 3D rate of [1]_: with a
             few hundred steps, not 30000, the space-time tilt that carries the motion
             must be reachable).
-        time_scale : float, default 1.0
-            Initial temporal standard deviation in units of the smallest time step.
+        time_scale : float, optional
+            Initial temporal standard deviation of the per-time start, in units of the
+            smallest time step. None (the default): the initial temporal scale of the
+            authors' release of [1]_, a variance of a fifth of the time span, so every
+            start point covers most of the sequence and static parts need no copy per
+            time (a start one time step wide left each time ~1/T of the Gaussians:
+            25.66 vs 28.73 dB held-out on the synthetic rigid scene, 13 times,
+            ``benchmarks/RESULTS.md``).
         """
         times = scene.unique_times
         cls.check_scene(scene)
@@ -367,7 +369,7 @@ class Gauss4D(Model4D):
                 np.concatenate(pts),
                 np.concatenate(ts),
                 np.concatenate(cols),
-                time_scale=time_scale * step_t,
+                time_scale=_release_scale(times) if time_scale is None else time_scale * step_t,
             )
         p = model.params
         for k in p:
@@ -437,6 +439,11 @@ class Gauss4D(Model4D):
             "final_loss": losses[-1],
         }
         return model
+
+
+def _release_scale(times: np.ndarray) -> float:
+    """Initial temporal standard deviation of the authors' release of [1]_: sqrt(span / 5)."""
+    return float(np.sqrt((times[-1] - times[0]) / 5.0))
 
 
 def _space_time_neighbours(means: Tensor, extent: float, k: int) -> Tensor:
