@@ -31,20 +31,29 @@ metre at the pixel size of its setting (about 1/200 m at 3 m); `rotation_weight`
 an eighth of its 4 (rotation residuals are unitless, so pixel scaling does not apply).
 None of them was tuned on the benchmark.
 
-Time sampling
--------------
+Time sampling and the start of each time
+----------------------------------------
 [1]_ fits 30 fps video, where a point moves well under a Gaussian's footprint between
-two times. The second time has no velocity to extrapolate (it starts at the first
-time's centres), so a motion of several pixels per time is only partly recovered by
-its photometric steps and the shortfall is carried on by the constant-velocity
-extrapolation (measured in ``benchmarks/RESULTS.md``: at 13 times and 96 px, half the
-displacement at the second time, 94 % by the last). Sample the video densely enough
-that objects move about a pixel per time.
+two times, and starts each time by constant velocity. The second time has no velocity
+to extrapolate (it starts at the first time's centres): with a motion of several pixels
+per time its photometric steps recovered only part of it and the constant-velocity
+extrapolation carried the shortfall on (at 13 times and 96 px, half the displacement at
+the second time, 94 % by the last; ``benchmarks/RESULTS.md``). By default
+(``motion_init="flow"``) each later time therefore starts from the previous centres
+moved by the optical flow of every camera seen at both times, lifted to 3D by least
+squares over the cameras (`motion4d.fourd.flow_lift.lift_flow`, scene flow from optical
+flow as in Vedula et al. [2]_), with constant velocity kept for the rotations and for
+centres that no camera sees (hidden centres take their neighbours' displacement first).
+The photometric steps and the priors then refine that start. ``motion_init="velocity"``
+is [1]_'s start alone. Scenes with one camera per time (each time seen from a camera
+the previous time did not use) have no flow pair and keep constant velocity.
 
 References
 ----------
 .. [1] J. Luiten, G. Kopanas, B. Leibe, D. Ramanan, "Dynamic 3D Gaussians: Tracking by
    Persistent Dynamic View Synthesis", 3DV 2024.
+.. [2] S. Vedula, S. Baker, P. Rander, R. Collins, T. Kanade, "Three-Dimensional Scene
+   Flow", IEEE TPAMI 27(3), 2005.
 """
 
 from __future__ import annotations
@@ -55,7 +64,10 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from motion4d._validate import check_choice
+from motion4d.fourd.data import SceneData
 from motion4d.fourd.fitting import FitConfig, Progress, fit_static, run_fit, scene_extent
+from motion4d.fourd.flow_lift import lift_flow
 from motion4d.fourd.gaussians import Gaussians
 from motion4d.fourd.initialization import initial_points, sequence_points
 from motion4d.fourd.model import MODELS, Model4D
@@ -154,6 +166,111 @@ def _pixel_size(means: np.ndarray, cameras: tuple[Camera, ...]) -> float:
     if not zs:
         return 1.0
     return float(np.median(zs) / np.median(fs))
+
+
+def _flow_start(
+    prev: Gaussians,
+    before: SceneData,
+    after: SceneData,
+    fallback: Tensor,
+    neighbours: Tensor,
+    weights: Tensor,
+    background: Tensor,
+    passes: int = 2,
+) -> Tensor:
+    """Centres at a new time: the previous ones moved by the flow of each camera.
+
+    The optical flow (`motion4d.flow.estimate_flow`, occlusions removed by the
+    forward-backward check) of every camera seen at both times is lifted to 3D
+    displacements of the previous centres (`motion4d.fourd.flow_lift.lift_flow`; a
+    centre counts in a camera where it lies on the rendered surface, within three of
+    its standard deviations). Centres no camera sees take the weighted mean
+    displacement of their seen neighbours; those with none keep `fallback` (the
+    constant-velocity prediction). Each further pass renders the moved centres in the
+    new time's cameras and lifts the flow from those renders to the new images (the
+    residual motion: the variational flow's smoothing shortens small moving objects'
+    flow by about a tenth, measured on the synthetic rigid scene); a pass is kept only
+    when it lowers the L1 error of those renders (a poor first-time fit renders too
+    badly to measure a residual).
+    """
+    pairs = [
+        (i, int(np.flatnonzero(after.views == v)[0]))
+        for i, v in enumerate(before.views)
+        if v >= 0 and (after.views == v).sum() == 1
+    ]
+    if not pairs:
+        return fallback
+    p = prev.params
+    sources = [before.images[i] for i, _ in pairs]
+    src_cams = [before.cameras[i] for i, _ in pairs]
+    dst_cams = [after.cameras[j] for _, j in pairs]
+    targets = [after.images[j] for _, j in pairs]
+
+    def moved_by(g: Gaussians, disp: np.ndarray, moved: np.ndarray, start: Tensor) -> Tensor:
+        out = start.clone()
+        sel = torch.from_numpy(moved)
+        out[sel] = g.params["means"][sel] + torch.from_numpy(disp[moved]).float()
+        return out
+
+    def at(means: Tensor) -> Gaussians:
+        return Gaussians(means, p["scales"], p["quats"], p["opacities"], p["sh0"], p["shN"])
+
+    def error(means: Tensor) -> float:
+        g = at(means)
+        with torch.no_grad():
+            return sum(
+                float(
+                    (g.render(c, background=background).color - torch.from_numpy(im)).abs().mean()
+                )
+                for c, im in zip(dst_cams, targets, strict=True)
+            )
+
+    g = at(p["means"].detach())
+    disp, moved = _lift_pass(
+        g, sources, src_cams, dst_cams, targets, neighbours, weights, background
+    )
+    current = moved_by(g, disp, moved, fallback)
+    best = error(current) if passes > 1 else 0.0
+    for _ in range(1, passes):
+        g = at(current)
+        disp, moved = _lift_pass(
+            g, None, dst_cams, dst_cams, targets, neighbours, weights, background
+        )
+        refined = moved_by(g, disp, moved, current)
+        err = error(refined)
+        if err >= best:  # the renders are not good enough to measure the residual motion
+            break
+        current, best = refined, err
+    return current
+
+
+def _lift_pass(g, sources, src_cams, dst_cams, targets, neighbours, weights, background):
+    """One lifting of the flow from `sources` (None: renders of `g`) to `targets`."""
+    from motion4d.flow import estimate_flow, occlusion_mask
+
+    flows, depths = [], []
+    with torch.no_grad():
+        for c, cam in enumerate(src_cams):
+            out = g.render(cam, background=background)
+            src = out.color.clamp(0, 1).numpy() if sources is None else sources[c]
+            fw = estimate_flow(src, targets[c])
+            bw = estimate_flow(targets[c], src)
+            fw[occlusion_mask(fw, bw)] = np.nan
+            depth = out.depth.numpy().astype(np.float64)
+            depth[out.alpha.numpy() < 0.5] = np.nan
+            flows.append(fw)
+            depths.append(depth)
+    means = g.params["means"].detach().numpy().astype(np.float64)
+    sigma = torch.exp(g.params["scales"]).max(dim=1).values.numpy().astype(np.float64)
+    disp, seen = lift_flow(
+        means, src_cams, dst_cams, np.stack(flows), depths=np.stack(depths), depth_tol=3 * sigma
+    )
+    nb, w = neighbours.numpy(), weights.numpy().astype(np.float64)
+    ws = w * seen[nb]
+    total = ws.sum(axis=1)
+    fill = ~seen & (total > 0)
+    disp[fill] = np.einsum("nk,nkc->nc", ws[fill], disp[nb[fill]]) / total[fill, None]
+    return disp, seen | fill
 
 
 class DynamicGaussians(Model4D):
@@ -265,6 +382,7 @@ class DynamicGaussians(Model4D):
         lr_quats: float = 2e-3,
         lr_decay: float = 100.0,
         max_gaussians: int = 200_000,
+        motion_init: str = "flow",
     ) -> DynamicGaussians:
         """Fit to a `motion4d.fourd.data.SceneData` with two or more times.
 
@@ -296,7 +414,13 @@ class DynamicGaussians(Model4D):
             Ratio of the first to the last centre rate within each later time (1: a
             constant rate, as in the authors' release of [1]_, which has no schedule).
         max_gaussians : int, default 200000
+        motion_init : {"flow", "velocity"}, default "flow"
+            Start of each later time's centres: the previous centres moved by the
+            optical flow of the cameras, lifted to 3D (module docstring; constant velocity
+            where no camera sees a centre or its neighbours), or [1]_'s constant
+            velocity alone (the second time then starts from the first).
         """
+        check_choice(motion_init, ("flow", "velocity"), "motion_init")
         times = scene.unique_times
         cls.check_scene(scene)
         if not 0 < first_fraction < 1:
@@ -335,6 +459,16 @@ class DynamicGaussians(Model4D):
                     )
                 )
             view = scene.at_time(times[k])
+            if motion_init == "flow":
+                prev = Gaussians(
+                    means_t[-1],
+                    colors_fixed["scales"],
+                    quats_t[-1],
+                    colors_fixed["opacities"],
+                    colors_fixed["sh0"],
+                    colors_fixed["shN"],
+                )
+                m_init = _flow_start(prev, scene.at_time(times[k - 1]), view, m_init, nb, w, bg)
             targets = torch.from_numpy(view.images)
             params = {
                 "means": m_init.clone().requires_grad_(True),
