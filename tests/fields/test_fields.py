@@ -133,8 +133,8 @@ def test_nsff_rendered_flow_follows_a_known_scene_flow(tiny):
     mlp = model.dynamic_field.mlp[-1]
     with torch.no_grad():
         mlp.weight[4:10] = 0.0
-        mlp.bias[4:7] = shift / (0.1 * model.box.radius)
-        mlp.bias[7:10] = -shift / (0.1 * model.box.radius)
+        mlp.bias[4:7] = torch.atanh(shift / model.box.radius)
+        mlp.bias[7:10] = -torch.atanh(shift / model.box.radius)
         mlp.weight[0] = 0.0
         mlp.bias[0] = 5.0  # dense dynamic content everywhere: it sits at the near plane
     model.static_field.mlp[-1].bias.data[0] = -30.0
@@ -157,3 +157,23 @@ def test_nsff_rendered_flow_follows_a_known_scene_flow(tiny):
     assert np.median(cos) > 0.99
     back = model.render_flow(cam, 0.5, cam, 0.0)
     assert np.median((back.reshape(-1, 2)[ok] * got[ok]).sum(1)) < 0  # backward flow opposes
+
+
+def test_nsff_learns_the_flow_of_a_moving_object():
+    """After a short fit the rendered 2D flow on the moving objects points along the
+    ground-truth flow and beats zero flow (before the dynamic branch was rendered on
+    its own it collapsed to the static branch and rendered about zero flow there)."""
+    sc = make_dynamic_scene("rigid", views=2, frames=3, size=32, test_height=1.6, samples=1)
+    data = _data(sc)
+    model = NSFF.fit(data, iters=150, seed=0, extra={"flow_method": "horn-schunck"}, **TINY)
+    errs, cos = [], []
+    for a in (fr for fr in sc.train if fr.time < 0.9):
+        gt = a.flow
+        mov = np.linalg.norm(gt, axis=-1) > 0.5
+        fl = model.render_flow(a.camera, a.time, a.camera, a.time + 0.5)
+        errs.append(np.linalg.norm(fl - gt, axis=-1)[mov] / np.linalg.norm(gt, axis=-1)[mov])
+        cos.append((fl * gt).sum(-1)[mov] / (
+            np.linalg.norm(fl, axis=-1)[mov] * np.linalg.norm(gt, axis=-1)[mov] + 1e-9
+        ))
+    assert np.median(np.concatenate(cos)) > 0.5
+    assert np.mean(np.concatenate(errs)) < 0.8  # zero flow: 1.0
