@@ -10,6 +10,20 @@ reprojection error) is kept: incremental mapping can stall on weakly textured
 rings (13 of the 16 Middlebury temple views here) where the global rotation and
 position averaging keeps every connected view.
 
+Initial pair on video. COLMAP's incremental mapper starts from a pair with at
+least 100 verified inliers and a 16 deg median triangulation angle, defaults made
+for photo collections with thousands of features per image. A video's keyframes
+are close together by design, and a blurred phone frame gives a few hundred SIFT
+features (30-90 inliers per keyframe pair on a handheld walk here), so no pair
+qualified and, with ``min_model_size`` 3, COLMAP kept a handful of 3-image models
+instead of trying again. Two of COLMAP's own rules handle this: for ``video=True``
+its video preset (``OptionManager::ModifyForVideoData``: half the initial
+triangulation angle, 8 deg; global bundle adjustment 1.4x less often), and its
+relaxation of the initialisation (``IncrementalPipeline::Run``: halve the
+inliers, then the angle, twice), which COLMAP applies only when no model came
+out at all and which here runs while the largest model holds fewer than half of
+the images, keeping the largest model of all attempts.
+
 References
 ----------
 .. [1] J. L. Schoenberger, J.-M. Frahm, "Structure-from-Motion Revisited", CVPR 2016.
@@ -151,6 +165,34 @@ def _best(recs: dict) -> object | None:
     return max(recs.values(), key=lambda r: (r.num_reg_images(), r.num_points3D()))
 
 
+#: Initialisation relaxations of COLMAP's incremental pipeline (kNumInitRelaxations).
+INIT_RELAXATIONS = 2
+
+
+def _incremental(db: Path, root: Path, out: Path, opts: object, num_images: int) -> object | None:
+    """Incremental mapping, relaxing the initial pair as COLMAP does (module notes).
+
+    Each relaxation halves ``init_min_num_inliers`` and then ``init_min_tri_angle``
+    (two mapper runs), as COLMAP's ``IncrementalPipeline::Run``; it stops as soon as
+    one model holds at least half of the images.
+    """
+    best = None
+    mapper = opts.mapper  # type: ignore[attr-defined]
+    for attempt in range(2 * INIT_RELAXATIONS + 1):
+        if attempt % 2 == 1:
+            mapper.init_min_num_inliers = max(mapper.init_min_num_inliers // 2, 1)
+        elif attempt > 0:
+            mapper.init_min_tri_angle /= 2
+        run_dir = out / str(attempt)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        rec = _best(pycolmap.incremental_mapping(db, root, run_dir, options=opts))
+        if rec is not None and (best is None or _best({0: rec, 1: best}) is rec):
+            best = rec
+        if best is not None and 2 * best.num_reg_images() >= num_images:  # type: ignore[attr-defined]
+            break
+    return best
+
+
 def reconstruct_colmap(
     image_dir: str | os.PathLike[str],
     workdir: str | os.PathLike[str],
@@ -171,6 +213,7 @@ def reconstruct_colmap(
     camera_mode: str = "single",
     tracks: Tracks | None = None,
     track_rows: Sequence[int] | None = None,
+    video: bool = False,
     seed: int = 0,
     num_threads: int = -1,
 ) -> SfMResult:
@@ -227,6 +270,9 @@ def reconstruct_colmap(
         where it is visible; SIFT and track matches are then verified together.
     track_rows : sequence of int, optional
         Row of `tracks` of each image of `image_names` (required with `tracks`).
+    video : bool, default False
+        The images are keyframes of one video: COLMAP's video preset for the
+        incremental mapper (module notes).
     seed : int, default 0
         Random seed of COLMAP's RANSAC and mapper.
     num_threads : int, default -1
@@ -332,9 +378,11 @@ def reconstruct_colmap(
             opts.mapper.abs_pose_refine_extra_params = False
         else:
             opts.ba_refine_principal_point = bool(refine_principal_point)
-        out = work / "incremental"
-        out.mkdir(exist_ok=True)
-        best = _best(pycolmap.incremental_mapping(db, root, out, options=opts))
+        if video:  # COLMAP's OptionManager::ModifyForVideoData
+            opts.mapper.init_min_tri_angle /= 2
+            opts.ba_global_frames_ratio = 1.4
+            opts.ba_global_points_ratio = 1.4
+        best = _incremental(db, root, work / "incremental", opts, len(names))
         if best is not None:
             recs["colmap-incremental"] = best
     inc = recs.get("colmap-incremental")

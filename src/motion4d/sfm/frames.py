@@ -2,15 +2,33 @@
 
 A video has far more frames than SfM needs, many of them near-duplicates (the
 camera barely moved) or motion-blurred. `select_frames` tracks KLT features
-through the whole video (`motion4d.track.track_klt`) and walks it greedily, as
-keyframe-based visual odometry does [1]_: a frame becomes the next keyframe
-candidate once the median displacement of the features tracked since the last
-keyframe reaches `min_parallax` pixels, or once fewer than `min_overlap` of the
-features visible at the last keyframe are still tracked (so that consecutive
-keyframes always share enough correspondences). Among the candidates of a short
-window (the frames before the overlap runs out) the sharpest frame is kept,
-sharpness being the variance of the Laplacian [2]_. Frames closer than
-`min_parallax` to a keyframe are never selected: those are the near-duplicates.
+through the whole video (`motion4d.track.track_klt`) and measures the image
+motion of every frame as the median displacement of the features tracked from
+the previous frame; summed along the video it gives each frame's position on
+the path of image motion, ``path[t]`` (pixels). It then walks the path
+greedily, as keyframe-based visual odometry does [1]_: the next keyframe is
+the sharpest frame [2]_ among the candidates whose motion since the last
+keyframe lies between `min_parallax` and `max_parallax` pixels. So
+consecutive keyframes are never near-duplicates (less than `min_parallax`
+apart), always overlap (at most `max_parallax` apart) and, when the camera
+shakes, the sharp frames between blurred ones are the ones kept: the more
+slowly the camera moves, the more frames compete.
+
+Why the motion is chained from frame to frame instead of read from the tracks
+shared with the last keyframe: on a blurred, shaking video the tracker loses
+about a fifth of its features every frame (`motion4d.sfm` measured this on a
+handheld walk), so "half of the last keyframe's features are lost" — the
+classic overlap test [1]_ — fires every two or three frames whatever the view
+overlap, and forced a keyframe at that very frame, whatever its blur. The
+chained displacement does not depend on how long features survive; it
+over-estimates the view change when the camera shakes back and forth, which
+errs on the side of more overlap.
+
+`max_frames` keeps the keyframes evenly spread along the path: the parallax
+bounds grow until no more than `max_frames` keyframes are needed, so a small
+budget keeps the whole video with larger (but bounded) steps, still choosing
+sharp frames, instead of dropping every other keyframe regardless of motion
+and blur.
 
 References
 ----------
@@ -33,7 +51,7 @@ from scipy import ndimage
 from motion4d._validate import check_int, check_positive
 from motion4d.types import Tracks
 
-__all__ = ["FrameSelection", "select_frames", "sharpness"]
+__all__ = ["FrameSelection", "motion_path", "select_frames", "sharpness"]
 
 
 @dataclass(frozen=True)
@@ -47,7 +65,7 @@ class FrameSelection:
     sharpness : ndarray of shape (T,)
         Variance of the Laplacian of every frame.
     parallax : ndarray of shape (K - 1,)
-        Median feature displacement (pixels) between consecutive keyframes.
+        Image motion (pixels along `motion_path`) between consecutive keyframes.
     tracks : Tracks
         The KLT tracks over the whole video (reusable as correspondences).
     """
@@ -69,21 +87,55 @@ def sharpness(frame: np.ndarray) -> float:
     return float(ndimage.laplace(_gray(frame)).var())
 
 
-def _displacement(points: np.ndarray, a: int, b: int) -> tuple[float, int]:
-    both = np.isfinite(points[a, :, 0]) & np.isfinite(points[b, :, 0])
-    n = int(both.sum())
-    if n == 0:
-        return 0.0, 0
-    d = np.linalg.norm(points[b, both] - points[a, both], axis=1)
-    return float(np.median(d)), n
+def motion_path(tracks: Tracks, *, lost: float) -> np.ndarray:
+    """Cumulative image motion of a video: the sum of median frame-to-frame displacements.
+
+    Parameters
+    ----------
+    tracks : Tracks
+        Feature tracks of the video (F frames).
+    lost : float
+        Motion counted for a step where no feature is tracked from one frame to the
+        next (a cut, or the tracker lost everything); `select_frames` counts the
+        image diagonal: the view changed completely.
+
+    Returns
+    -------
+    ndarray of shape (F,), float64
+        ``path[0] = 0`` and ``path[t] - path[t-1]`` = the median displacement (pixels)
+        of the features visible in both frames.
+    """
+    pts = np.asarray(tracks.points, dtype=np.float64)
+    d = np.linalg.norm(pts[1:] - pts[:-1], axis=2)  # NaN unless tracked in both
+    ok = np.isfinite(d)
+    step = np.full(d.shape[0], float(lost))
+    has = ok.any(axis=1)
+    step[has] = np.nanmedian(d[has], axis=1)
+    return np.concatenate([[0.0], np.cumsum(step)])
+
+
+def _walk(path: np.ndarray, sharp: np.ndarray, lo: float, hi: float) -> list[int]:
+    """Greedy keyframes: the sharpest frame at a motion in [lo, hi) from the last one."""
+    keys = [0]
+    n = path.size
+    while True:
+        last = keys[-1]
+        moved = path[last + 1 :] - path[last]
+        first = int(np.searchsorted(moved, lo, side="left"))
+        if first >= moved.size:
+            return keys
+        stop = max(int(np.searchsorted(moved, hi, side="left")), first + 1)
+        cands = np.arange(first, min(stop, moved.size)) + last + 1
+        keys.append(int(cands[np.argmax(sharp[cands])]))
+        if keys[-1] >= n - 1:
+            return keys
 
 
 def select_frames(
     frames: np.ndarray,
     *,
     min_parallax: float | None = None,
-    min_overlap: float = 0.5,
-    window: int = 3,
+    max_parallax: float | None = None,
     max_frames: int | None = None,
     tracks: Tracks | None = None,
 ) -> FrameSelection:
@@ -94,15 +146,15 @@ def select_frames(
     frames : ndarray of shape (T, H, W[, 3])
         The video (uint8 or float in [0, 1]); at least 3 frames.
     min_parallax : float, optional
-        Median feature displacement (pixels) that makes a new keyframe; by default
-        2 % of the image diagonal.
-    min_overlap : float, default 0.5
-        Fraction of the last keyframe's tracked features that must still be
-        tracked; a keyframe is taken before it drops below.
-    window : int, default 3
-        Candidates (consecutive frames) among which the sharpest is kept.
+        Least image motion (pixels, median feature displacement chained from frame to
+        frame) between consecutive keyframes; by default 2 % of the image diagonal.
+    max_parallax : float, optional
+        Most image motion between consecutive keyframes; the sharpest frame between
+        the two bounds is kept. By default twice `min_parallax` (one keyframe per
+        `min_parallax` of motion on average, each chosen among about that much motion).
     max_frames : int, optional
-        Keep at most this many keyframes (evenly spread over the selection).
+        Keep at most this many keyframes: both bounds are scaled up until the walk
+        needs no more (the keyframes stay spread over the whole video).
     tracks : Tracks, optional
         Precomputed tracks of the video (else `motion4d.track.track_klt`).
 
@@ -122,48 +174,30 @@ def select_frames(
         raise ValueError(f"video too short to select frames from: {n} frames (need at least 3)")
     t_count, h, w = video.shape[:3]
     diag = float(np.hypot(h, w))
-    thr = 0.02 * diag if min_parallax is None else check_positive(min_parallax, "min_parallax")
-    if not 0.0 < min_overlap < 1.0:
-        raise ValueError(f"min_overlap must be in (0, 1); got {min_overlap}")
-    check_int(window, "window", minimum=1)
+    lo = 0.02 * diag if min_parallax is None else check_positive(min_parallax, "min_parallax")
+    hi = 2.0 * lo if max_parallax is None else check_positive(max_parallax, "max_parallax")
+    if hi < lo:
+        raise ValueError(f"max_parallax must be >= min_parallax ({lo:g}); got {hi:g}")
     if max_frames is not None:
         check_int(max_frames, "max_frames", minimum=2)
     if tracks is None:
         from motion4d.track import track_klt
 
         tracks = track_klt([_gray(f) for f in video])
-    pts = np.asarray(tracks.points, dtype=np.float64)
-    if pts.shape[0] != t_count:
-        raise ValueError(f"tracks have {pts.shape[0]} frames; the video has {t_count}")
+    if tracks.points.shape[0] != t_count:
+        raise ValueError(f"tracks have {tracks.points.shape[0]} frames; the video has {t_count}")
+    path = motion_path(tracks, lost=diag)
     sharp = np.array([sharpness(f) for f in video])
-    keys = [0]
-    t = 1
-    while t < t_count:
-        last = keys[-1]
-        visible = max(int(np.isfinite(pts[last, :, 0]).sum()), 1)
-        disp, common = _displacement(pts, last, t)
-        if disp < thr and common >= min_overlap * visible:
-            t += 1
-            continue
-        # candidates: t and the next frames while the overlap with `last` holds
-        cands = [t]
-        for u in range(t + 1, min(t + window, t_count)):
-            _, c = _displacement(pts, last, u)
-            if c < min_overlap * visible:
-                break
-            cands.append(u)
-        best = max(cands, key=lambda u: sharp[u])
-        if disp < thr and best != t:
-            best = t  # overlap is running out: do not wait
-        keys.append(best)
-        t = best + 1
+    keys = _walk(path, sharp, lo, hi)
     if len(keys) < 2:
         raise ValueError(
             f"video too short to select frames from: the features move less than "
-            f"{thr:.1f} px over its {t_count} frames"
+            f"{lo:.1f} px over its {t_count} frames"
         )
+    while max_frames is not None and len(keys) > max_frames:
+        scale = len(keys) / max_frames * 1.02
+        lo, hi = lo * scale, hi * scale
+        keys = _walk(path, sharp, lo, hi)
     idx = np.array(keys, dtype=np.int64)
-    if max_frames is not None and idx.size > max_frames:
-        idx = idx[np.unique(np.round(np.linspace(0, idx.size - 1, max_frames)).astype(int))]
-    par = np.array([_displacement(pts, a, b)[0] for a, b in itertools.pairwise(idx)])
+    par = np.array([path[b] - path[a] for a, b in itertools.pairwise(idx)])
     return FrameSelection(idx, sharp, par, tracks)

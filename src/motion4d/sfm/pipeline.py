@@ -386,6 +386,7 @@ def run_sfm(
             seed=seed,
             tracks=_unmasked(sel.tracks, keys, used) if use_tracks else None,
             track_rows=list(keys) if use_tracks else None,
+            video=True,
         )
     for _ in it:
         pass
