@@ -7,10 +7,10 @@ import numpy as np
 
 
 @numba.njit(cache=True, fastmath=False)
-def transfer_sq(
+def transfer_err(
     mats: np.ndarray, src: np.ndarray, dst: np.ndarray
 ) -> np.ndarray:  # pragma: no cover
-    """Squared transfer errors of (B, 3, 3) matrices on (N, 2) points -> (B, N); inf at infinity."""
+    """Transfer errors (px) of (B, 3, 3) matrices on (N, 2) points -> (B, N); inf at infinity."""
     b = mats.shape[0]
     n = src.shape[0]
     out = np.empty((b, n))
@@ -25,16 +25,16 @@ def transfer_sq(
                 continue
             du = (h[0, 0] * x + h[0, 1] * y + h[0, 2]) / w - dst[i, 0]
             dv = (h[1, 0] * x + h[1, 1] * y + h[1, 2]) / w - dst[i, 1]
-            r = du * du + dv * dv
+            r = np.sqrt(du * du + dv * dv)
             out[k, i] = r if np.isfinite(r) else np.inf
     return out
 
 
 @numba.njit(cache=True)
-def sampson_sq(
+def sampson_err(
     mats: np.ndarray, src: np.ndarray, dst: np.ndarray
 ) -> np.ndarray:  # pragma: no cover
-    """Squared Sampson distances of (B, 3, 3) fundamental matrices -> (B, N); inf if undefined."""
+    """Sampson distances (pixels) of (B, 3, 3) fundamental matrices -> (B, N); inf if undefined."""
     b = mats.shape[0]
     n = src.shape[0]
     out = np.empty((b, n))
@@ -53,7 +53,7 @@ def sampson_sq(
             num = x1 * a0 + y1 * a1 + a2
             den = a0 * a0 + a1 * a1 + b0 * b0 + b1 * b1
             if den > 0.0:
-                r = num * num / den
+                r = abs(num) / np.sqrt(den)
                 out[k, i] = r if np.isfinite(r) else np.inf
             else:
                 out[k, i] = np.inf
@@ -77,6 +77,33 @@ def _hartley(p: np.ndarray) -> tuple[float, float, float]:  # pragma: no cover
     d /= n
     s = np.sqrt(2.0) / d if d > 0.0 else 1.0
     return cx, cy, s
+
+
+@numba.njit(cache=True)
+def _hartley_apply(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """Hartley-normalised (n, 2) points and the similarity T of `_hartley`."""
+    cx, cy, sc = _hartley(p)
+    t = np.zeros((3, 3))
+    t[0, 0] = sc
+    t[1, 1] = sc
+    t[0, 2] = -sc * cx
+    t[1, 2] = -sc * cy
+    t[2, 2] = 1.0
+    pn = np.empty((p.shape[0], 2))
+    for i in range(p.shape[0]):
+        pn[i, 0] = (p[i, 0] - cx) * sc
+        pn[i, 1] = (p[i, 1] - cy) * sc
+    return pn, t
+
+
+@numba.njit(cache=True)
+def hartley_pair(
+    src: np.ndarray, dst: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    """Compiled `motion_models.hartley_normalized` of one (N, 2) pair: sn, dn, ts, td."""
+    sn, ts = _hartley_apply(src)
+    dn, td = _hartley_apply(dst)
+    return sn, dn, ts, td
 
 
 @numba.njit(cache=True)
@@ -193,45 +220,56 @@ def homography_minimal(
 
 
 @numba.njit(cache=True)
-def dlt_normal_matrix(
-    sn: np.ndarray, dn: np.ndarray, select: np.ndarray
-) -> np.ndarray:  # pragma: no cover
-    """``A^T A`` (9 x 9) of the DLT rows of the selected normalised points (bool mask)."""
-    ata = np.zeros((9, 9))
-    r1 = np.empty(9)
-    r2 = np.empty(9)
-    for i in range(sn.shape[0]):
-        if not select[i]:
-            continue
-        x = sn[i, 0]
-        y = sn[i, 1]
+def dlt_fit(
+    sn: np.ndarray, dn: np.ndarray, idx: np.ndarray, ts: np.ndarray, td_inv: np.ndarray
+) -> tuple[np.ndarray, bool]:  # pragma: no cover
+    """Normalised DLT homography of the points `idx` of (sn, dn) -> (3, 3) matrix, ok.
+
+    ``A^T A`` of the DLT rows ``(-p, 0, u p)`` and ``(0, -p, v p)`` (p = (x, y, 1)) is
+    made of the moments ``sum p p^T`` weighted by 1, u, v and ``u^2 + v^2``; its
+    eigenvector of the smallest eigenvalue, denormalised as ``td_inv H ts``, is the
+    estimate. Not ok when the second smallest eigenvalue vanishes (degenerate subset)
+    or the matrix is not finite.
+    """
+    m0 = np.zeros((3, 3))
+    mu = np.zeros((3, 3))
+    mv = np.zeros((3, 3))
+    mw = np.zeros((3, 3))
+    p = np.empty(3)
+    p[2] = 1.0
+    for i in idx:
+        p[0] = sn[i, 0]
+        p[1] = sn[i, 1]
         u = dn[i, 0]
         v = dn[i, 1]
-        r1[0] = -x
-        r1[1] = -y
-        r1[2] = -1.0
-        r1[3] = 0.0
-        r1[4] = 0.0
-        r1[5] = 0.0
-        r1[6] = u * x
-        r1[7] = u * y
-        r1[8] = u
-        r2[0] = 0.0
-        r2[1] = 0.0
-        r2[2] = 0.0
-        r2[3] = -x
-        r2[4] = -y
-        r2[5] = -1.0
-        r2[6] = v * x
-        r2[7] = v * y
-        r2[8] = v
-        for p in range(9):
-            for q in range(p, 9):
-                ata[p, q] += r1[p] * r1[q] + r2[p] * r2[q]
-    for p in range(9):
-        for q in range(p):
-            ata[p, q] = ata[q, p]
-    return ata
+        uv2 = u * u + v * v
+        for a in range(3):
+            for b in range(a, 3):
+                pp = p[a] * p[b]
+                m0[a, b] += pp
+                mu[a, b] += u * pp
+                mv[a, b] += v * pp
+                mw[a, b] += uv2 * pp
+    ata = np.zeros((9, 9))
+    for a in range(3):
+        for b in range(a, 3):
+            ata[a, b] = m0[a, b]
+            ata[3 + a, 3 + b] = m0[a, b]
+            ata[a, 6 + b] = -mu[a, b]
+            ata[b, 6 + a] = -mu[a, b]
+            ata[3 + a, 6 + b] = -mv[a, b]
+            ata[3 + b, 6 + a] = -mv[a, b]
+            ata[6 + a, 6 + b] = mw[a, b]
+    for a in range(9):
+        for b in range(a):
+            ata[a, b] = ata[b, a]
+    evals, evecs = np.linalg.eigh(ata)
+    out = np.zeros((3, 3))
+    if evals[1] <= 1e-16 * max(evals[8], 1e-300):
+        return out, False
+    hn = np.ascontiguousarray(evecs[:, 0]).reshape(3, 3)
+    out = td_inv @ hn @ ts
+    return out, bool(np.isfinite(out).all())
 
 
 @numba.njit(cache=True)
@@ -251,15 +289,19 @@ def null_vectors(a: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:  #
 
 
 @numba.njit(cache=True)
-def eight_point_normal_matrix(
-    sn: np.ndarray, dn: np.ndarray, select: np.ndarray
-) -> np.ndarray:  # pragma: no cover
-    """``A^T A`` (9 x 9) of the eight-point rows kron(x1, x0) of the selected points."""
+def eight_point_fit(
+    sn: np.ndarray, dn: np.ndarray, idx: np.ndarray, t0: np.ndarray, t1: np.ndarray
+) -> tuple[np.ndarray, bool]:  # pragma: no cover
+    """Normalised eight-point F of the points `idx` of (sn, dn) -> (3, 3) matrix, ok.
+
+    The eigenvector of the smallest eigenvalue of ``A^T A`` (rows kron(x1, x0)),
+    made rank 2 by zeroing its smallest singular value, denormalised as
+    ``t1^T F t0``. Not ok when the second smallest eigenvalue vanishes or F is zero
+    or not finite.
+    """
     ata = np.zeros((9, 9))
     r = np.empty(9)
-    for i in range(sn.shape[0]):
-        if not select[i]:
-            continue
+    for i in idx:
         x0 = sn[i, 0]
         y0 = sn[i, 1]
         x1 = dn[i, 0]
@@ -279,7 +321,17 @@ def eight_point_normal_matrix(
     for p in range(9):
         for q in range(p):
             ata[p, q] = ata[q, p]
-    return ata
+    evals, evecs = np.linalg.eigh(ata)
+    out = np.zeros((3, 3))
+    if evals[1] <= 1e-18 * max(evals[8], 1e-300):
+        return out, False
+    fn = np.ascontiguousarray(evecs[:, 0]).reshape(3, 3)
+    u, sv, vt = np.linalg.svd(fn)
+    for j in range(3):
+        u[:, j] *= sv[j] if j < 2 else 0.0
+    out = t1.T @ (u @ vt) @ t0
+    norm = np.sqrt((out * out).sum())
+    return out, bool(np.isfinite(out).all() and norm > 0.0)
 
 
 @numba.njit(cache=True)
@@ -321,10 +373,16 @@ def homography_lm_system(
     cost ``sum w |r|^2`` (inf when a point maps to infinity), the quantities of
     `HomographyModel.refine_trusted` in one pass.
     """
-    jtj = np.zeros((9, 9))
+    # J rows: ju = (p, 0, -pu p) / q, jv = (0, p, -pv p) / q with p = (x, y, 1), so
+    # J^T W J is made of four weighted moments of p p^T (3 x 3 blocks) and J^T W r of
+    # three weighted sums of p: about a third of the products of the dense rows.
+    m0 = np.zeros((3, 3))
+    mu = np.zeros((3, 3))
+    mv = np.zeros((3, 3))
+    mw = np.zeros((3, 3))
     g = np.zeros(9)
-    ju = np.empty(9)
-    jv = np.empty(9)
+    p = np.empty(3)
+    p[2] = 1.0
     cost = 0.0
     for i in range(sn.shape[0]):
         x = sn[i, 0]
@@ -333,7 +391,7 @@ def homography_lm_system(
         v = h[3] * x + h[4] * y + h[5]
         q = h[6] * x + h[7] * y + h[8]
         if abs(q) < 1e-12:
-            return jtj, g, np.inf
+            return np.zeros((9, 9)), g, np.inf
         iq = 1.0 / q
         pu = u * iq
         pv = v * iq
@@ -341,28 +399,35 @@ def homography_lm_system(
         rv = pv - dn[i, 1]
         wi = w[i]
         cost += wi * (ru * ru + rv * rv)
-        ju[0] = x * iq
-        ju[1] = y * iq
-        ju[2] = iq
-        ju[3] = 0.0
-        ju[4] = 0.0
-        ju[5] = 0.0
-        ju[6] = -pu * x * iq
-        ju[7] = -pu * y * iq
-        ju[8] = -pu * iq
-        jv[0] = 0.0
-        jv[1] = 0.0
-        jv[2] = 0.0
-        jv[3] = x * iq
-        jv[4] = y * iq
-        jv[5] = iq
-        jv[6] = -pv * x * iq
-        jv[7] = -pv * y * iq
-        jv[8] = -pv * iq
-        for a in range(9):
-            g[a] += wi * (ju[a] * ru + jv[a] * rv)
-            for b in range(a, 9):
-                jtj[a, b] += wi * (ju[a] * ju[b] + jv[a] * jv[b])
+        c = wi * iq * iq
+        cu = c * pu
+        cv = c * pv
+        cw = c * (pu * pu + pv * pv)
+        gu = wi * iq * ru
+        gv = wi * iq * rv
+        gw = -wi * iq * (pu * ru + pv * rv)
+        p[0] = x
+        p[1] = y
+        for a in range(3):
+            g[a] += gu * p[a]
+            g[3 + a] += gv * p[a]
+            g[6 + a] += gw * p[a]
+            for b in range(a, 3):
+                pp = p[a] * p[b]
+                m0[a, b] += c * pp
+                mu[a, b] += cu * pp
+                mv[a, b] += cv * pp
+                mw[a, b] += cw * pp
+    jtj = np.zeros((9, 9))
+    for a in range(3):
+        for b in range(a, 3):
+            jtj[a, b] = m0[a, b]
+            jtj[3 + a, 3 + b] = m0[a, b]
+            jtj[a, 6 + b] = -mu[a, b]
+            jtj[b, 6 + a] = -mu[a, b]
+            jtj[3 + a, 6 + b] = -mv[a, b]
+            jtj[3 + b, 6 + a] = -mv[a, b]
+            jtj[6 + a, 6 + b] = mw[a, b]
     for a in range(9):
         for b in range(a):
             jtj[a, b] = jtj[b, a]
@@ -385,3 +450,40 @@ def homography_transfer_cost(
         rv = (h[3] * x + h[4] * y + h[5]) / q - dn[i, 1]
         cost += w[i] * (ru * ru + rv * rv)
     return cost
+
+
+@numba.njit(cache=True)
+def homography_lm(
+    h: np.ndarray, sn: np.ndarray, dn: np.ndarray, w: np.ndarray, num_iter: int, tolerance: float
+) -> np.ndarray:  # pragma: no cover
+    """Levenberg-Marquardt on the weighted transfer error from the unit 9-vector `h`.
+
+    Each iteration builds `homography_lm_system`, tries damped steps
+    ``(J^T W J + lam diag(J^T W J)) step = -J^T W r`` (lam x 10 on failure, / 10 on
+    success, at most 10 tries) and stops when a step improves the cost by less than
+    `tolerance` relative, or none does. Returns the refined unit vector.
+    """
+    h = h.copy()
+    lam = 1e-3
+    a = np.empty((9, 9))
+    for _ in range(num_iter):
+        jtj, g, current = homography_lm_system(h, sn, dn, w)
+        if not np.isfinite(current):
+            break
+        improved = False
+        for _ in range(10):
+            a[:, :] = jtj
+            for i in range(9):
+                a[i, i] += lam * (jtj[i, i] + 1e-12)
+            cand = h - np.linalg.solve(a, g)
+            cand /= np.sqrt((cand * cand).sum())
+            c = homography_transfer_cost(cand, sn, dn, w)
+            if c < current:
+                h = cand
+                lam = max(lam / 10.0, 1e-12)
+                improved = current - c > tolerance * max(current, 1e-300)
+                break
+            lam *= 10.0
+        if not improved:
+            break
+    return h

@@ -144,6 +144,13 @@ def as_mask(select: np.ndarray, n: int) -> np.ndarray:
     return select
 
 
+def as_indices(select: np.ndarray) -> np.ndarray:
+    """`select` (a bool mask or an index array) as an int64 index array."""
+    if select.dtype == np.bool_:
+        return np.flatnonzero(select)
+    return np.asarray(select, dtype=np.int64)
+
+
 def hartley_normalization(points: np.ndarray) -> np.ndarray:
     """Similarity T moving the centroid to 0 and the mean distance to sqrt(2) ([2]_).
 
@@ -362,11 +369,11 @@ class MotionModel:
     @classmethod
     def residuals_batch(cls, matrices: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """Transfer errors of (..., 3, 3) hypotheses on all points -> (..., N) (numba kernel)."""
-        from motion4d.geometry._kernels import transfer_sq
+        from motion4d.geometry._kernels import transfer_err
 
         m = np.ascontiguousarray(matrices, dtype=np.float64)
-        r2 = transfer_sq(m.reshape(-1, 3, 3), np.ascontiguousarray(src), np.ascontiguousarray(dst))
-        return np.sqrt(r2).reshape(*m.shape[:-2], len(src))
+        r = transfer_err(m.reshape(-1, 3, 3), np.ascontiguousarray(src), np.ascontiguousarray(dst))
+        return r.reshape(*m.shape[:-2], len(src))
 
     @classmethod
     def _residuals_reference(cls, matrices: np.ndarray, src: np.ndarray, dst: np.ndarray):
@@ -759,25 +766,20 @@ class _DltMoments:
 
     All points are normalised once (Hartley [2]_); ``fit(mask)`` accumulates the
     normal matrix ``A^T A`` of the selected points and takes the eigenvector of
-    its smallest eigenvalue.
+    its smallest eigenvalue (one compiled kernel, `_kernels.dlt_fit`).
     """
 
     def __init__(self, src: np.ndarray, dst: np.ndarray) -> None:
-        sn, dn, self.ts, td = hartley_normalized(src, dst)
+        from motion4d.geometry._kernels import hartley_pair
+
+        self.sn, self.dn, self.ts, td = hartley_pair(src, dst)
         self.td_inv = np.linalg.inv(td)
-        self.sn = np.ascontiguousarray(sn)
-        self.dn = np.ascontiguousarray(dn)
 
     def fit(self, select: np.ndarray, model: object = None) -> HomographyModel | FailedEstimation:
-        from motion4d.geometry._kernels import dlt_normal_matrix
+        from motion4d.geometry._kernels import dlt_fit
 
-        select = as_mask(select, len(self.sn))
-        ata = dlt_normal_matrix(self.sn, self.dn, select)
-        evals, evecs = np.linalg.eigh(ata)
-        if evals[1] <= 1e-16 * max(evals[-1], 1e-300):
-            return FailedEstimation("degenerate sample")
-        m = self.td_inv @ evecs[:, 0].reshape(3, 3) @ self.ts
-        if not np.isfinite(m).all():
+        m, ok = dlt_fit(self.sn, self.dn, as_indices(select), self.ts, self.td_inv)
+        if not ok:
             return FailedEstimation("degenerate sample")
         return HomographyModel.from_trusted(m)
 
@@ -880,35 +882,17 @@ class HomographyModel(MotionModel):
 
     def refine_trusted(self, src, dst, w, *, num_iter: int = 10, tolerance: float = 1e-8):
         """Levenberg-Marquardt on the weighted squared transfer errors (normalised coordinates)."""
-        from motion4d.geometry._kernels import homography_lm_system, homography_transfer_cost
+        from motion4d.geometry._kernels import hartley_pair, homography_lm
 
         msg = self._degenerate(src, dst, w)
         if msg is not None:
             return FailedEstimation(msg)
-        sn, dn, ts, td = hartley_normalized(src, dst)
+        sn, dn, ts, td = hartley_pair(src, dst)
         h = (td @ self.matrix @ np.linalg.inv(ts)).reshape(-1)
         h /= np.linalg.norm(h)
         ww = np.ones(len(src)) if w is None else np.ascontiguousarray(w, dtype=np.float64)
-        sn, dn = np.ascontiguousarray(sn), np.ascontiguousarray(dn)
-        lam = 1e-3
-        for _ in range(num_iter):
-            # J^T W J, J^T W r and the cost in one compiled pass over the points
-            jtj, g, current = homography_lm_system(h, sn, dn, ww)
-            if not np.isfinite(current):
-                break
-            improved = False
-            for _ in range(10):
-                step = np.linalg.solve(jtj + lam * np.diag(np.diag(jtj) + 1e-12), -g)
-                cand = h + step
-                cand /= np.linalg.norm(cand)
-                c = homography_transfer_cost(cand, sn, dn, ww)
-                if c < current:
-                    h, lam = cand, max(lam / 10.0, 1e-12)
-                    improved = current - c > tolerance * max(current, 1e-300)
-                    break
-                lam *= 10.0
-            if not improved:
-                break
+        # the whole damped Gauss-Newton loop is one compiled call (_kernels.homography_lm)
+        h = homography_lm(h, sn, dn, ww, int(num_iter), tolerance)
         m = np.linalg.inv(td) @ h.reshape(3, 3) @ ts
         try:
             return HomographyModel(m)

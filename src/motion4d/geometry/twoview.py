@@ -29,7 +29,7 @@ import numpy as np
 from motion4d._validate import check_points
 from motion4d.geometry.motion_models import (
     FailedEstimation,
-    as_mask,
+    as_indices,
     check_pair,
     degenerate_pair,
     hartley_normalization,
@@ -200,11 +200,11 @@ class FundamentalModel:
     @classmethod
     def residuals_batch(cls, matrices, src, dst):
         """Sampson distances (pixels) of (..., 3, 3) hypotheses -> (..., N) (numba kernel)."""
-        from motion4d.geometry._kernels import sampson_sq
+        from motion4d.geometry._kernels import sampson_err
 
         m = np.ascontiguousarray(matrices, dtype=np.float64)
-        r2 = sampson_sq(m.reshape(-1, 3, 3), np.ascontiguousarray(src), np.ascontiguousarray(dst))
-        return np.sqrt(r2).reshape(*m.shape[:-2], len(src))
+        r = sampson_err(m.reshape(-1, 3, 3), np.ascontiguousarray(src), np.ascontiguousarray(dst))
+        return r.reshape(*m.shape[:-2], len(src))
 
     @classmethod
     def _residuals_reference(cls, matrices, src, dst):
@@ -273,22 +273,19 @@ class _EightPointSubsets:
     """
 
     def __init__(self, src: np.ndarray, dst: np.ndarray) -> None:
-        sn, dn, self.t0, self.t1 = hartley_normalized(src, dst)
-        self.sn = np.ascontiguousarray(sn)
-        self.dn = np.ascontiguousarray(dn)
+        from motion4d.geometry._kernels import hartley_pair
+
+        self.sn, self.dn, self.t0, self.t1 = hartley_pair(src, dst)
 
     def fit(self, select: np.ndarray, model: object = None):
-        from motion4d.geometry._kernels import eight_point_normal_matrix
+        from motion4d.geometry._kernels import eight_point_fit
 
-        select = as_mask(select, len(self.sn))
-        if select.sum() < 8:
+        idx = as_indices(select)
+        if len(idx) < 8:
             return FailedEstimation("fewer than 8 points")
-        evals, evecs = np.linalg.eigh(eight_point_normal_matrix(self.sn, self.dn, select))
-        if evals[1] <= 1e-18 * max(evals[-1], 1e-300):
-            return FailedEstimation("degenerate sample")
         # rank 2 in normalised coordinates; the invertible denormalisation keeps it
-        f = self.t1.T @ _enforce_rank2(evecs[:, 0].reshape(3, 3)) @ self.t0
-        if not np.isfinite(f).all() or np.linalg.norm(f) == 0.0:
+        f, ok = eight_point_fit(self.sn, self.dn, idx, self.t0, self.t1)
+        if not ok:
             return FailedEstimation("degenerate sample")
         return FundamentalModel.from_trusted(f)
 
