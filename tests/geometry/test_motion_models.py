@@ -216,3 +216,63 @@ def test_every_model_implements_the_ransac_protocol():
         assert isinstance(cls.subset_fitter(src, src + 1.0), SubsetFitter), cls
         batch = np.stack([src[: cls.min_samples], src[1 : cls.min_samples + 1]])
         assert cls.sample_ok(batch, batch + 1.0).shape == (2,)
+
+
+def test_homography_sample_ok_kernel_matches_reference():
+    rng = np.random.default_rng(21)
+    src = rng.uniform(0, 100, (200, 4, 2))
+    dst = rng.uniform(0, 100, (200, 4, 2))
+    h = HomographyModel(true_matrix(HomographyModel, rng))
+    dst[:100] = h.apply(src[:100].reshape(-1, 2)).reshape(100, 4, 2)
+    src[150, 2] = (src[150, 0] + src[150, 1]) / 2  # three collinear points
+    src[151, 3] = src[151, 1]  # a repeated point
+    fast = HomographyModel.sample_ok(src, dst)
+    ref = HomographyModel._sample_ok_reference(src, dst)
+    np.testing.assert_array_equal(fast, ref)
+    assert fast[:100].all()  # images under one homography keep every orientation
+    assert not fast[150] and not fast[151]
+    assert 0 < fast[100:].sum() < 100  # random pairs: some mixed orientations
+
+
+def test_subset_fit_batch_matches_fit(model_class):
+    _, src, dst = correspondences(model_class, n=80, seed=14, noise=1.0)
+    prepared = model_class.subset_fitter(src, dst)
+    rng = np.random.default_rng(3)
+    rows = np.stack([rng.choice(80, 12, replace=False) for _ in range(5)])
+    rows[4] = rows[4, 0]  # one repeated point: degenerate except for a translation
+    mats, ok = prepared.fit_batch(rows)
+    assert mats.shape == (5, 3, 3)
+    np.testing.assert_array_equal(ok, [True] * 4 + [model_class is TranslationModel])
+    for j in range(4):
+        one = prepared.fit(rows[j]).matrix
+        batch = mats[j] / mats[j, 2, 2]
+        np.testing.assert_allclose(batch, one, rtol=1e-9, atol=1e-9)
+
+
+def test_compiled_hartley_matches_numpy():
+    from motion4d.geometry._kernels import hartley_pair
+    from motion4d.geometry.motion_models import hartley_normalized
+
+    rng = np.random.default_rng(4)
+    src, dst = rng.uniform(0, 640, (50, 2)), rng.normal(300, 40, (50, 2))
+    for fast, ref in zip(hartley_pair(src, dst), hartley_normalized(src, dst), strict=True):
+        np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-12)
+
+
+def test_homography_refine_reaches_the_least_squares_optimum():
+    from scipy.optimize import least_squares
+
+    truth, src, dst = correspondences(HomographyModel, n=150, seed=7, noise=2.0)
+    dlt = HomographyModel.estimate(src, dst)
+    ref = dlt.refine(src, dst)
+
+    def residuals(p):
+        return (
+            HomographyModel.from_trusted(np.append(p, 1.0).reshape(3, 3)).apply(src) - dst
+        ).ravel()
+
+    opt = least_squares(residuals, dlt.matrix.ravel()[:8], method="lm", xtol=1e-14, ftol=1e-14)
+    best = np.sum(opt.fun**2)
+    ours = np.sum(ref.residuals(src, dst) ** 2)
+    assert ours <= best * (1 + 1e-6)
+    assert np.sum(dlt.residuals(src, dst) ** 2) > best * (1 + 1e-6)  # the DLT is not optimal

@@ -141,3 +141,20 @@ def test_triangulation_with_noise_and_parallel_rays():
         assert np.median(np.linalg.norm(est - X, axis=1)) < 0.1
     same = triangulate_midpoint(cam0, cam0, x0[:3], x0[:3])
     assert np.isnan(same).all()
+
+
+def test_eight_point_subset_fits_match_estimate():
+    _, _, _, x0, x1, _ = two_view_scene(n=120, seed=8, noise=0.5)
+    prepared = FundamentalModel.subset_fitter(x0, x1)
+    rows = np.stack([np.arange(0, 120, 2), np.arange(1, 120, 2), np.full(60, 5)])
+    mats, ok = prepared.fit_batch(rows)
+    np.testing.assert_array_equal(ok, [True, True, False])  # a repeated point: degenerate
+    assert not prepared.fit(rows[2])
+    for j in range(2):
+        one = prepared.fit(rows[j]).matrix
+        f = mats[j] / np.linalg.norm(mats[j])
+        g = one / np.linalg.norm(one)
+        np.testing.assert_allclose(f * np.sign(np.sum(f * g)), g, atol=1e-9)
+        assert np.linalg.svd(f, compute_uv=False)[2] < 1e-12  # rank 2
+        # the fit of half the points explains the other half within the noise
+        assert FundamentalModel.residuals_batch(f, x0, x1).mean() < 1.0

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+_TRIPLES = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+
 
 @numba.njit(cache=True, fastmath=False)
 def transfer_err(
@@ -289,6 +291,19 @@ def null_vectors(a: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:  #
 
 
 @numba.njit(cache=True)
+def dlt_fit_batch(
+    sn: np.ndarray, dn: np.ndarray, idx: np.ndarray, ts: np.ndarray, td_inv: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """`dlt_fit` of each row of a (B, k) index array -> (B, 3, 3) matrices, (B,) ok."""
+    b = idx.shape[0]
+    mats = np.zeros((b, 3, 3))
+    ok = np.zeros(b, dtype=np.bool_)
+    for j in range(b):
+        mats[j], ok[j] = dlt_fit(sn, dn, idx[j], ts, td_inv)
+    return mats, ok
+
+
+@numba.njit(cache=True)
 def eight_point_fit(
     sn: np.ndarray, dn: np.ndarray, idx: np.ndarray, t0: np.ndarray, t1: np.ndarray
 ) -> tuple[np.ndarray, bool]:  # pragma: no cover
@@ -332,6 +347,48 @@ def eight_point_fit(
     out = t1.T @ (u @ vt) @ t0
     norm = np.sqrt((out * out).sum())
     return out, bool(np.isfinite(out).all() and norm > 0.0)
+
+
+@numba.njit(cache=True)
+def eight_point_fit_batch(
+    sn: np.ndarray, dn: np.ndarray, idx: np.ndarray, t0: np.ndarray, t1: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """`eight_point_fit` of each row of a (B, k) index array -> (B, 3, 3), (B,) ok."""
+    b = idx.shape[0]
+    mats = np.zeros((b, 3, 3))
+    ok = np.zeros(b, dtype=np.bool_)
+    for j in range(b):
+        mats[j], ok[j] = eight_point_fit(sn, dn, idx[j], t0, t1)
+    return mats, ok
+
+
+@numba.njit(cache=True)
+def orientation_ok(src: np.ndarray, dst: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """`HomographyModel.sample_ok` of (B, 4, 2) samples: no collinear triple, one orientation."""
+    b = src.shape[0]
+    ok = np.zeros(b, dtype=np.bool_)
+    for k in range(b):
+        sign = 0.0
+        good = True
+        for t in range(4):
+            i, j, m = _TRIPLES[t, 0], _TRIPLES[t, 1], _TRIPLES[t, 2]
+            os_ = (src[k, j, 0] - src[k, i, 0]) * (src[k, m, 1] - src[k, i, 1]) - (
+                src[k, j, 1] - src[k, i, 1]
+            ) * (src[k, m, 0] - src[k, i, 0])
+            od = (dst[k, j, 0] - dst[k, i, 0]) * (dst[k, m, 1] - dst[k, i, 1]) - (
+                dst[k, j, 1] - dst[k, i, 1]
+            ) * (dst[k, m, 0] - dst[k, i, 0])
+            if os_ == 0.0 or od == 0.0:
+                good = False
+                break
+            s = np.sign(os_) * np.sign(od)
+            if t == 0:
+                sign = s
+            elif s != sign:
+                good = False
+                break
+        ok[k] = good
+    return ok
 
 
 @numba.njit(cache=True)

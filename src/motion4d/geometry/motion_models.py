@@ -492,6 +492,16 @@ class _LinearSubsets:
         m[:2, 2] = md - lin @ ms + self.cd - lin @ self.cs
         return self.model_class.from_trusted(m)
 
+    def fit_batch(self, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`fit` of each row of a (B, k) index array: (B, 3, 3) matrices, (B,) ok."""
+        mats = np.zeros((len(indices), 3, 3))
+        ok = np.zeros(len(indices), dtype=bool)
+        for j, row in enumerate(indices):
+            model = self.fit(row)
+            if model:
+                mats[j], ok[j] = model.matrix, True
+        return mats, ok
+
 
 class TranslationModel(MotionModel):
     """Pure translation ``x -> x + t`` (2 parameters, 1 correspondence)."""
@@ -783,6 +793,14 @@ class _DltMoments:
             return FailedEstimation("degenerate sample")
         return HomographyModel.from_trusted(m)
 
+    def fit_batch(self, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`fit` of each row of a (B, k) index array: (B, 3, 3) matrices, (B,) ok."""
+        from motion4d.geometry._kernels import dlt_fit_batch
+
+        return dlt_fit_batch(
+            self.sn, self.dn, np.ascontiguousarray(indices, dtype=np.int64), self.ts, self.td_inv
+        )
+
 
 class HomographyModel(MotionModel):
     """Projective homography (8 parameters, 4 correspondences, no 3 collinear).
@@ -865,8 +883,15 @@ class HomographyModel(MotionModel):
         """Reject minimal samples with 3 collinear points or inconsistent orientation.
 
         A homography of points in front of the line at infinity preserves (or
-        reverses) the orientation of every triangle at once.
+        reverses) the orientation of every triangle at once (numba kernel).
         """
+        from motion4d.geometry._kernels import orientation_ok
+
+        return orientation_ok(np.ascontiguousarray(src), np.ascontiguousarray(dst))
+
+    @classmethod
+    def _sample_ok_reference(cls, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        """Readable numpy reference of `sample_ok`."""
         ok = np.ones(len(src), dtype=bool)
         sign = None
         for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):

@@ -52,6 +52,10 @@ class SubsetFitter(Protocol):
         """
         ...
 
+    def fit_batch(self, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`fit` of each row of a (B, k) index array: (B, 3, 3) matrices and a (B,) ok mask."""
+        ...
+
 
 @runtime_checkable
 class RansacModel(Protocol):
@@ -290,21 +294,19 @@ def _local_optimization(
     inl = np.flatnonzero(best_res * best_res <= thr2)
     sample_size = min(len(inl) // 2, 7 * m)
     if sample_size > m and num_inner > 0:
-        # the inner samples' least-squares models are scored together (one batched
+        # the inner samples are fitted in one call and scored together (one batched
         # residual pass); the iterated least squares then starts from the best of them
-        cands = [scorer.fit(inl[rng.choice(len(inl), size=sample_size, replace=False)])]
-        for _ in range(num_inner - 1):
-            cands.append(scorer.fit(inl[rng.choice(len(inl), size=sample_size, replace=False)]))
-        cands = [c for c in cands if c]
-        if cands:
-            res_all = cls.residuals_batch(
-                np.stack([c.matrix for c in cands]), scorer.src, scorer.dst
-            )
+        idx = _draw_samples(rng, len(inl), sample_size, num_inner)
+        mats, ok = scorer.prepared.fit_batch(inl[idx])
+        if ok.any():
+            mats = mats[ok]
+            res_all = cls.residuals_batch(mats, scorer.src, scorer.dst)
             costs = _cost(res_all, thr2, scorer.scoring)
             j = int(np.argmin(costs))
+            cand = cls.from_trusted(mats[j])
             if costs[j] < best_cost:
-                best_model, best_res, best_cost = cands[j], res_all[j], float(costs[j])
-            iterate(cands[j], res_all[j])
+                best_model, best_res, best_cost = cand, res_all[j], float(costs[j])
+            iterate(cand, res_all[j])
     return best_model, best_res, best_cost
 
 

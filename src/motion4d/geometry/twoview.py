@@ -289,6 +289,15 @@ class _EightPointSubsets:
             return FailedEstimation("degenerate sample")
         return FundamentalModel.from_trusted(f)
 
+    def fit_batch(self, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`fit` of each row of a (B, k >= 8) index array: (B, 3, 3) matrices, (B,) ok."""
+        from motion4d.geometry._kernels import eight_point_fit_batch
+
+        idx = np.ascontiguousarray(indices, dtype=np.int64)
+        if idx.shape[1] < 8:
+            return np.zeros((len(idx), 3, 3)), np.zeros(len(idx), dtype=bool)
+        return eight_point_fit_batch(self.sn, self.dn, idx, self.t0, self.t1)
+
 
 def estimate_fundamental(
     pts0: object,
