@@ -376,7 +376,7 @@ def main() -> None:
         ratio = lo[k] / cvr[k]
         print(
             f"- runtime ({label}) {lo[k]:.2f} ms vs OpenCV RANSAC {cvr[k]:.2f} ms: ratio "
-            f"{ratio:.2f} (target <= 5): {'met' if ratio <= 5 else 'MISSED'}"
+            f"{ratio:.2f} (target <= 2, issue 12): {'met' if ratio <= 2 else 'MISSED'}"
         )
     print()
     if args.targets_only:
