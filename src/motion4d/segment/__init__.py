@@ -14,93 +14,78 @@ Internals (cost terms, affinities, the default pipeline's steps) stay in their m
 `motion4d.segment.graphcut`, `.ssc`, `.subspace`, `.video_graphcut`, ...
 """
 
-from motion4d.segment.articulated import Articulation, detect_articulation
-from motion4d.segment.dominant import DOMINANT_MODELS, DominantMotions, dominant_motions
-from motion4d.segment.flow_cluster import kmeans_flow, mean_shift_flow
-from motion4d.segment.graphcut import ExpansionResult, alpha_expansion, refine_labels
-from motion4d.segment.layer_naming import select_objects
-from motion4d.segment.layer_support import prune_layers, static_regions
-from motion4d.segment.lsa import segment_lsa
-from motion4d.segment.mask_metrics import (
-    UNLABELLED,
-    MaskScores,
-    boundary_f_measure,
-    evaluate_masks,
-    foreground_mask,
-    iou,
-    iou_matrix,
-    labelled_fraction,
-    match_layers,
-)
-from motion4d.segment.metrics import best_match_labels, confusion_matrix, misclassification_error
-from motion4d.segment.motion_layers import LAYER_MODELS, MotionLayers, motion_layers
-from motion4d.segment.ncut import ncut_frames
-from motion4d.segment.ransac import segment_ransac
-from motion4d.segment.sprites import SpriteModel, compose_sprites, fit_sprites
-from motion4d.segment.ssc import segment_ssc
-from motion4d.segment.subspace import (
-    SegmentationResult,
-    estimate_num_motions,
-    measurement_matrix,
-    segment_costeira_kanade,
-    segment_kmeans,
-    segment_rsim,
-    segment_sim,
-    spectral_clustering,
-)
-from motion4d.segment.temporal import relabel_video
-from motion4d.segment.trajectories import METHODS, SubspaceSegmenter, segment_tracks
-from motion4d.segment.video import VIDEO_METHODS, VideoSegmentation, segment_video
+from __future__ import annotations
 
-__all__ = [
-    "DOMINANT_MODELS",
-    "LAYER_MODELS",
-    "METHODS",
-    "UNLABELLED",
-    "VIDEO_METHODS",
-    "Articulation",
-    "DominantMotions",
-    "ExpansionResult",
-    "MaskScores",
-    "MotionLayers",
-    "SegmentationResult",
-    "SpriteModel",
-    "SubspaceSegmenter",
-    "VideoSegmentation",
-    "alpha_expansion",
-    "best_match_labels",
-    "boundary_f_measure",
-    "compose_sprites",
-    "confusion_matrix",
-    "detect_articulation",
-    "dominant_motions",
-    "estimate_num_motions",
-    "evaluate_masks",
-    "fit_sprites",
-    "foreground_mask",
-    "iou",
-    "iou_matrix",
-    "kmeans_flow",
-    "labelled_fraction",
-    "match_layers",
-    "mean_shift_flow",
-    "measurement_matrix",
-    "misclassification_error",
-    "motion_layers",
-    "ncut_frames",
-    "prune_layers",
-    "refine_labels",
-    "relabel_video",
-    "segment_costeira_kanade",
-    "segment_kmeans",
-    "segment_lsa",
-    "segment_ransac",
-    "segment_rsim",
-    "segment_sim",
-    "segment_ssc",
-    "segment_tracks",
-    "segment_video",
-    "select_objects",
-    "spectral_clustering",
-    "static_regions",
-]
+import importlib
+from typing import Any
+
+# Public names and the module that defines each; a module is imported on first use, so
+# `segment-tracks` does not pay for the dense-video modules' scipy.ndimage / scipy.linalg
+# imports (benchmarks/startup.py).
+_EXPORTS = {
+    "Articulation": "articulated",
+    "detect_articulation": "articulated",
+    "DOMINANT_MODELS": "dominant",
+    "DominantMotions": "dominant",
+    "dominant_motions": "dominant",
+    "kmeans_flow": "flow_cluster",
+    "mean_shift_flow": "flow_cluster",
+    "ExpansionResult": "graphcut",
+    "alpha_expansion": "graphcut",
+    "refine_labels": "graphcut",
+    "select_objects": "layer_naming",
+    "prune_layers": "layer_support",
+    "static_regions": "layer_support",
+    "segment_lsa": "lsa",
+    "MaskScores": "mask_metrics",
+    "UNLABELLED": "mask_metrics",
+    "boundary_f_measure": "mask_metrics",
+    "evaluate_masks": "mask_metrics",
+    "foreground_mask": "mask_metrics",
+    "iou": "mask_metrics",
+    "iou_matrix": "mask_metrics",
+    "labelled_fraction": "mask_metrics",
+    "match_layers": "mask_metrics",
+    "best_match_labels": "metrics",
+    "confusion_matrix": "metrics",
+    "misclassification_error": "metrics",
+    "LAYER_MODELS": "motion_layers",
+    "MotionLayers": "motion_layers",
+    "motion_layers": "motion_layers",
+    "ncut_frames": "ncut",
+    "segment_ransac": "ransac",
+    "SpriteModel": "sprites",
+    "compose_sprites": "sprites",
+    "fit_sprites": "sprites",
+    "segment_ssc": "ssc",
+    "SegmentationResult": "subspace",
+    "estimate_num_motions": "subspace",
+    "measurement_matrix": "subspace",
+    "segment_costeira_kanade": "subspace",
+    "segment_kmeans": "subspace",
+    "segment_rsim": "subspace",
+    "segment_sim": "subspace",
+    "spectral_clustering": "subspace",
+    "relabel_video": "temporal",
+    "METHODS": "trajectories",
+    "SubspaceSegmenter": "trajectories",
+    "segment_tracks": "trajectories",
+    "VIDEO_METHODS": "video",
+    "VideoSegmentation": "video",
+    "segment_video": "video",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -31,7 +31,6 @@ References
 from __future__ import annotations
 
 import numpy as np
-from scipy import linalg
 
 from motion4d.segment.subspace import (
     SegmentationResult,
@@ -52,14 +51,15 @@ GEOMETRIC_NEIGHBOURS = 10
 
 
 def _woodbury_factor(g: np.ndarray) -> np.ndarray:
-    """H with (I + G G^T)^-1 X = X - H (G^T X), from a Cholesky of the small system.
+    """H with (I + G G^T)^-1 X = X - H (G^T X), from a solve of the small system.
 
     G is L x m with m << L (m = 2F + 1 here): the L x L system of the ADMM is
-    never formed, only the m x m matrix I + G^T G is factored (Woodbury identity).
+    never formed, only the m x m matrix I + G^T G (symmetric, eigenvalues >= 1) is
+    solved (Woodbury identity; numpy, so that `segment-tracks` does not import
+    scipy.linalg).
     """
     small = np.eye(g.shape[1]) + g.T @ g
-    factor = linalg.cho_factor(small, lower=True)
-    return linalg.cho_solve(factor, g.T).T
+    return np.linalg.solve(small, g.T).T
 
 
 #: Below this many coefficient entries ((N + D) x N), the ADMM's element-wise step runs

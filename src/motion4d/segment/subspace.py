@@ -28,7 +28,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import linalg
 
 from motion4d.types import Tracks
 
@@ -167,11 +166,14 @@ def _normalized_affinity(affinity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _top_eigen(m: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
-    """Largest `count` eigenpairs of a symmetric matrix, in decreasing order (scipy)."""
-    n = m.shape[0]
-    count = min(count, n)
-    vals, vecs = linalg.eigh(m, subset_by_index=[n - count, n - 1], driver="evr")
-    return vals[::-1], vecs[:, ::-1]
+    """Largest `count` eigenpairs of a symmetric matrix, in decreasing order.
+
+    numpy's full `eigh` (about 20 ms more than scipy's subset driver at N = 459, where
+    importing scipy.linalg costs about 0.3 s of a `segment-tracks` call).
+    """
+    count = min(count, m.shape[0])
+    vals, vecs = np.linalg.eigh(m)
+    return vals[::-1][:count], vecs[:, ::-1][:, :count]
 
 
 def spectral_clustering(
