@@ -115,12 +115,7 @@ def read_hopkins(
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"Hopkins file not found: {str(p)!r}")
-    from scipy import io as sio
-
-    try:
-        data = sio.loadmat(str(p))
-    except Exception as err:  # scipy raises many types on corrupt files
-        raise ValueError(f"{str(p)!r} is not a readable MAT file: {err}") from None
+    data = _load_mat(p)
     var = "x" if coordinates == "normalized" else "y"
     if var not in data:
         raise ValueError(f"{str(p)!r} has no variable {var!r} (the 3 x P x F point array)")
@@ -337,6 +332,27 @@ def from_hopkins(data: dict[str, np.ndarray]) -> tuple[Tracks, np.ndarray | None
             raise ValueError("'s' must hold one integer label >= 1 per trajectory")
         labels = s.astype(np.int64) - 1
     return tracks, labels
+
+
+def _load_mat(p: Path) -> dict:
+    """The variables of a MAT-file: the numpy reader first, ``scipy.io.loadmat`` otherwise.
+
+    `motion4d.io.matv5` decodes the numeric level-5 files of Hopkins 155 without
+    importing scipy (a quarter of a one-file `segment-tracks` call); any file it does
+    not decode goes to scipy, which reads every MAT-file version.
+    """
+    from motion4d.io.matv5 import read_numeric_mat
+
+    try:
+        return read_numeric_mat(str(p))
+    except Exception:  # any file it does not decode: scipy decides
+        pass
+    from scipy import io as sio
+
+    try:
+        return sio.loadmat(str(p))
+    except Exception as err:  # scipy raises many types on corrupt files
+        raise ValueError(f"{str(p)!r} is not a readable MAT file: {err}") from None
 
 
 def save_hopkins(
