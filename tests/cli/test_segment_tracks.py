@@ -104,3 +104,27 @@ def test_bad_input_one_line_exit_2(inputs, tmp_path, capsys, make, args, needle)
 def test_missing_input(tmp_path, capsys):
     assert run(["segment-tracks", str(tmp_path / "nope.mat")]) == 2
     assert run(["segment-tracks"]) == 2
+
+
+def test_one_call_imports_no_scipy_numba_or_dense_modules(inputs):
+    """A fresh `segment-tracks` process on a Hopkins file loads only what it uses.
+
+    scipy (0.25-0.45 s of imports), numba and the dense-video segmentation modules are
+    what made a one-file call slow (issue 12); this checks that they stay out.
+    """
+    import subprocess
+    import sys
+
+    root, _ = inputs
+    code = (
+        "import sys\n"
+        "from motion4d.cli import run\n"
+        f"assert run(['segment-tracks', {str(root / 'a_truth.mat')!r}, '-k', '2']) == 0\n"
+        "heavy = ('scipy', 'numba', 'motion4d.segment.graphcut', 'motion4d.segment.video',\n"
+        "         'motion4d.geometry')\n"
+        "print(sorted(m for m in sys.modules if m.startswith(heavy)))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300
+    )
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
