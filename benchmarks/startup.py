@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import resource
 import subprocess
@@ -81,6 +82,10 @@ def main() -> None:
     parser.add_argument("--src", type=Path, nargs="+", default=[Path("src")])
     parser.add_argument("--sequences", type=int, default=6)
     parser.add_argument("--repeat", type=int, default=3, help="calls per warm measurement")
+    parser.add_argument("--skip-flow", action="store_true", help="no flow calls (nan)")
+    parser.add_argument(
+        "--estimate-k", action="store_true", help="segment-tracks without -k (as a user runs it)"
+    )
     args = parser.parse_args()
     hop = sorted((args.data / "hopkins155").glob("*/*_truth.mat"))[: args.sequences]
     motions = {}
@@ -100,7 +105,8 @@ def main() -> None:
         out_flo = str(Path(tmp) / "x.flo")
         for src in args.src:
             warm_cache = Path(tempfile.mkdtemp(dir=tmp))
-            _run(["flow", str(a), str(b), "-o", out_flo], src, warm_cache)  # fills the cache
+            if not args.skip_flow:
+                _run(["flow", str(a), str(b), "-o", out_flo], src, warm_cache)  # fills the cache
             _run(["segment-tracks", str(hop[0]), "-k", "2"], src, warm_cache)
             for state in ("cold", "warm"):
                 cache = Path(tmp) / "cold" if state == "cold" else warm_cache
@@ -108,15 +114,17 @@ def main() -> None:
                 helps = [_run(["--help"], src, cache)[0] for _ in range(reps)]
                 help_cpu = CPU[-reps:]
                 flows = [
-                    _run(["flow", str(a), str(b), "-o", out_flo], src, cache)[0]
+                    math.nan
+                    if args.skip_flow
+                    else _run(["flow", str(a), str(b), "-o", out_flo], src, cache)[0]
                     for _ in range(reps)
                 ]
-                flow_cpu = CPU[-reps:]
+                flow_cpu = [math.nan] * reps if args.skip_flow else CPU[-reps:]
                 walls, reported = [], []
                 for path in hop:
-                    k = motions.get(path.parent.name, "2")
+                    k = [] if args.estimate_k else ["-k", motions.get(path.parent.name, "2")]
                     wall, text = _run(
-                        ["segment-tracks", str(path), "-k", k, "--format", "json"], src, cache
+                        ["segment-tracks", str(path), *k, "--format", "json"], src, cache
                     )
                     walls.append(wall)
                     reported.append(json.loads(text.splitlines()[-1])["seconds"])
