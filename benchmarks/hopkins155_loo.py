@@ -2,9 +2,11 @@
 
 Usage: python benchmarks/hopkins155_loo.py --data ../shared/data/hopkins155
 
-Candidates are the SSC affinity alone and SSC plus an affine or homography
-ordered-residual kernel (`motion4d.segment.geometric_affinity`, Xu, Cheong and Li, CVPR 2018 style
-kernel addition) for a grid of weights and neighbourhood sizes. For every sequence,
+Candidates are the SSC affinity alone and SSC plus an affine, homography or
+fundamental-matrix ordered-residual kernel (`motion4d.segment.geometric_affinity`, Xu,
+Cheong and Li, CVPR 2018 style kernel addition), or the mean of several of them
+("affine+homography", "affine+homography+fundamental": the multi-model combination of
+Xu et al.), for a grid of weights and neighbourhood sizes. For every sequence,
 the candidate with the lowest mean misclassification on the other sequences is chosen
 and scored on the held-out one; the table reports that leave-one-out mean beside
 each candidate's in-sample mean (which is optimistic: it is tuned to these sequences).
@@ -27,16 +29,20 @@ from motion4d.segment.geometric import geometric_affinity, knn_sparsify
 from motion4d.segment.ssc import ssc_affinity
 from motion4d.segment.subspace import eigengap_num_clusters
 
-MODELS = ("affine", "homography")
+MODELS = ("affine", "homography", "fundamental")
+COMBINED = ("affine+homography", "affine+homography+fundamental")
 WEIGHTS = (0.0, 0.5, 1.0, 2.0, 4.0)
 NEIGHBOURS = (5, 10, 20)
 
 
 def _errors(seqs, ssc, geos, model, weight, k, estimate):
     out = []
-    geo = geos[model] if weight else ssc
-    for s, a, g in zip(seqs, ssc, geo, strict=True):
-        aff = a / a.max() + (weight * knn_sparsify(g, k) / max(g.max(), 1e-300) if weight else 0)
+    members = model.split("+") if weight else []
+    for i, (s, a) in enumerate(zip(seqs, ssc, strict=True)):
+        aff = a / a.max()
+        for m in members:  # the mean of the members' kNN graphs, each scaled to 1
+            g = geos[m][i]
+            aff = aff + weight / len(members) * knn_sparsify(g, k) / max(g.max(), 1e-300)
         # the number of motions from the SSC affinity alone ("ssc") or the combined one
         num = {"": s.num_motions, "ssc": None, "combined": None}[estimate]
         if estimate:
@@ -82,7 +88,7 @@ def main() -> None:
             arrays |= {f"{m}_{i}": g for m in MODELS for i, g in enumerate(geos[m])}
             np.savez_compressed(args.cache, **arrays)
     grid = [("", 0.0, 0)] + [
-        (m, w, k) for m in MODELS for w in WEIGHTS[1:] for k in args.neighbours
+        (m, w, k) for m in MODELS + COMBINED for w in WEIGHTS[1:] for k in args.neighbours
     ]
     for estimate in ("", "ssc", "combined"):
         table = {c: _errors(seqs, ssc, geos, *c, estimate) for c in grid}

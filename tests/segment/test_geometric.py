@@ -13,7 +13,7 @@ def bodies():
     return make_multibody_trajectories(20, (40, 30), noise=1e-3, rng=3)
 
 
-@pytest.mark.parametrize("model", ["affine", "homography"])
+@pytest.mark.parametrize("model", ["affine", "homography", "fundamental"])
 def test_kernel_separates_two_rigid_motions(bodies, model):
     a = geometric_affinity(bodies.tracks, model=model, rng=0)
     assert a.shape == (70, 70) and np.allclose(a, a.T) and np.all(np.diag(a) == 0)

@@ -208,6 +208,10 @@ def _cost(res: np.ndarray, thr2: float, scoring: str) -> np.ndarray:
 
 def _draw_samples(rng: np.random.Generator, n: int, m: int, count: int) -> np.ndarray:
     """Draw `count` samples of `m` distinct indices in [0, n)."""
+    if m * m > n:
+        # a repeated index is likely (birthday bound m^2 / 2n): the m smallest of n
+        # random keys per row are a uniform m-subset, with no redraw rounds
+        return np.argpartition(rng.random((count, n)), m - 1, axis=1)[:, :m]
     idx = rng.integers(0, n, size=(count, m))
     if m > 1:
         for _ in range(100):

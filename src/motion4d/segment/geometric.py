@@ -59,7 +59,7 @@ class GeometricKernel(NamedTuple):
 
 
 #: Two-view models: name -> number of correspondences of a minimal sample.
-GEOMETRIC_MODELS = {"affine": 3, "homography": 4}
+GEOMETRIC_MODELS = {"affine": 3, "homography": 4, "fundamental": 8}
 
 
 def _normalize(p: np.ndarray) -> np.ndarray:
@@ -94,6 +94,34 @@ def _fit_affines(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     return out
 
 
+def _fit_fundamentals(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Eight-point fundamental matrices of (M, 8, 2) correspondences, rank 2; (M, 3, 3).
+
+    The points are already Hartley-normalised per frame (`_normalize`), so the linear
+    eight-point solution of x2^T F x1 = 0 is the normalised algorithm of Hartley.
+    """
+    x1, y1 = src[..., 0], src[..., 1]
+    x2, y2 = dst[..., 0], dst[..., 1]
+    one = np.ones_like(x1)
+    a = np.stack([x2 * x1, x2 * y1, x2, y2 * x1, y2 * y1, y2, x1, y1, one], axis=-1)
+    _, _, vt = np.linalg.svd(a)
+    f = vt[:, -1].reshape(-1, 3, 3)
+    u, sv, vt = np.linalg.svd(f)
+    sv[:, 2] = 0.0
+    return (u * sv[:, None, :]) @ vt
+
+
+def _sampson(f: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
+    """Sampson distances of every point under every fundamental matrix; (M, N)."""
+    h1 = np.column_stack([p1, np.ones(len(p1))])
+    h2 = np.column_stack([p2, np.ones(len(p2))])
+    fx1 = np.einsum("mij,nj->mni", f, h1)
+    ftx2 = np.einsum("mji,nj->mni", f, h2)
+    num = np.einsum("mni,ni->mn", fx1, h2)
+    den = fx1[..., 0] ** 2 + fx1[..., 1] ** 2 + ftx2[..., 0] ** 2 + ftx2[..., 1] ** 2
+    return np.abs(num) / np.sqrt(np.maximum(den, 1e-300))
+
+
 def _residuals(h: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
     """Transfer errors |p2 - H p1| of every point under every model; (M, N)."""
     q = np.einsum("mij,nj->mni", h[:, :, :2], p1) + h[:, None, :, 2]
@@ -121,9 +149,11 @@ def _pair_kernel(
     knn = np.argpartition(d, k - 2, axis=1)[:, : k - 1]  # the seed's k - 1 nearest others
     pick = np.argsort(gen.random((num_hypotheses, k - 1)), axis=1)[:, : size - 1]
     idx = np.concatenate([seeds[:, None], np.take_along_axis(knn, pick, axis=1)], axis=1)
-    fit = _fit_homographies if model == "homography" else _fit_affines
-    h = fit(p1[idx], p2[idx])
-    r = _residuals(h, p1, p2).T  # (N, M)
+    if model == "fundamental":
+        r = _sampson(_fit_fundamentals(p1[idx], p2[idx]), p1, p2).T  # (N, M)
+    else:
+        fit = _fit_homographies if model == "homography" else _fit_affines
+        r = _residuals(fit(p1[idx], p2[idx]), p1, p2).T  # (N, M)
     count = int(max(1, round(top * num_hypotheses)))
     best = np.argpartition(r, count - 1, axis=1)[:, :count]
     b = np.zeros((n, num_hypotheses), dtype=np.float32)
@@ -178,8 +208,9 @@ def geometric_kernel(
     ----------
     tracks : Tracks or ndarray of shape (2F, N)
         Complete trajectories (F >= 2).
-    model : {"homography", "affine"}, default "homography"
-        The two-view model (a key of `GEOMETRIC_MODELS`).
+    model : {"homography", "affine", "fundamental"}, default "homography"
+        The two-view model (a key of `GEOMETRIC_MODELS`); for "fundamental" the
+        residual is the Sampson distance to the epipolar geometry of an eight-point fit.
     num_pairs : int, default 8
         Number of frame pairs (fewer when the sequence is short).
     gap : float, default 0.25
