@@ -526,10 +526,11 @@ def lo_ransac(src: object, dst: object, model_class: type, **options: Any) -> Ra
 
     Each time a new best model is found it is first refitted by least squares on
     its inliers I, then improved by an inner RANSAC that draws `lo_num_inner`
-    non-minimal samples of ``min(|I| / 2, 7 m)`` points from I; every candidate
-    is followed by iterated least squares on the inliers of a threshold shrinking
-    from ``lo_multiplier * threshold`` to `threshold` in `lo_num_steps` steps, and
-    the candidate of lowest MSAC cost is kept. The sample size and the early stop
+    non-minimal samples of ``min(|I| / 2, 7 m)`` points from I (fitted in one call,
+    `SubsetFitter.fit_batch`, and scored together); the best of them is followed by
+    iterated least squares on the inliers of a threshold shrinking from
+    ``lo_multiplier * threshold`` to `threshold` in `lo_num_steps` steps, and the
+    model of lowest MSAC cost is kept. The sample size and the early stop
     of the iteration when the inlier set no longer changes are this
     implementation's choices (Lebeda et al. [4]_ study such cost bounds). All
     keyword options of `ransac` apply.
