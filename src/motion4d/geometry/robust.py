@@ -52,6 +52,10 @@ class SubsetFitter(Protocol):
         """
         ...
 
+    def fit_batch(self, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`fit` of each row of a (B, k) index array: (B, 3, 3) matrices and a (B,) ok mask."""
+        ...
+
 
 @runtime_checkable
 class RansacModel(Protocol):
@@ -204,6 +208,10 @@ def _cost(res: np.ndarray, thr2: float, scoring: str) -> np.ndarray:
 
 def _draw_samples(rng: np.random.Generator, n: int, m: int, count: int) -> np.ndarray:
     """Draw `count` samples of `m` distinct indices in [0, n)."""
+    if m * m > n:
+        # a repeated index is likely (birthday bound m^2 / 2n): the m smallest of n
+        # random keys per row are a uniform m-subset, with no redraw rounds
+        return np.argpartition(rng.random((count, n)), m - 1, axis=1)[:, :m]
     idx = rng.integers(0, n, size=(count, m))
     if m > 1:
         for _ in range(100):
@@ -290,21 +298,19 @@ def _local_optimization(
     inl = np.flatnonzero(best_res * best_res <= thr2)
     sample_size = min(len(inl) // 2, 7 * m)
     if sample_size > m and num_inner > 0:
-        # the inner samples' least-squares models are scored together (one batched
+        # the inner samples are fitted in one call and scored together (one batched
         # residual pass); the iterated least squares then starts from the best of them
-        cands = [scorer.fit(inl[rng.choice(len(inl), size=sample_size, replace=False)])]
-        for _ in range(num_inner - 1):
-            cands.append(scorer.fit(inl[rng.choice(len(inl), size=sample_size, replace=False)]))
-        cands = [c for c in cands if c]
-        if cands:
-            res_all = cls.residuals_batch(
-                np.stack([c.matrix for c in cands]), scorer.src, scorer.dst
-            )
+        idx = _draw_samples(rng, len(inl), sample_size, num_inner)
+        mats, ok = scorer.prepared.fit_batch(inl[idx])
+        if ok.any():
+            mats = mats[ok]
+            res_all = cls.residuals_batch(mats, scorer.src, scorer.dst)
             costs = _cost(res_all, thr2, scorer.scoring)
             j = int(np.argmin(costs))
+            cand = cls.from_trusted(mats[j])
             if costs[j] < best_cost:
-                best_model, best_res, best_cost = cands[j], res_all[j], float(costs[j])
-            iterate(cands[j], res_all[j])
+                best_model, best_res, best_cost = cand, res_all[j], float(costs[j])
+            iterate(cand, res_all[j])
     return best_model, best_res, best_cost
 
 
@@ -520,10 +526,11 @@ def lo_ransac(src: object, dst: object, model_class: type, **options: Any) -> Ra
 
     Each time a new best model is found it is first refitted by least squares on
     its inliers I, then improved by an inner RANSAC that draws `lo_num_inner`
-    non-minimal samples of ``min(|I| / 2, 7 m)`` points from I; every candidate
-    is followed by iterated least squares on the inliers of a threshold shrinking
-    from ``lo_multiplier * threshold`` to `threshold` in `lo_num_steps` steps, and
-    the candidate of lowest MSAC cost is kept. The sample size and the early stop
+    non-minimal samples of ``min(|I| / 2, 7 m)`` points from I (fitted in one call,
+    `SubsetFitter.fit_batch`, and scored together); the best of them is followed by
+    iterated least squares on the inliers of a threshold shrinking from
+    ``lo_multiplier * threshold`` to `threshold` in `lo_num_steps` steps, and the
+    model of lowest MSAC cost is kept. The sample size and the early stop
     of the iteration when the inlier set no longer changes are this
     implementation's choices (Lebeda et al. [4]_ study such cost bounds). All
     keyword options of `ransac` apply.
