@@ -66,7 +66,8 @@ def estimate_video_flows(
 
     Parameters
     ----------
-    frames : ndarray of shape (T, H, W, 3), float32
+    frames : ndarray of shape (T, H, W, 3), float in [0, 1]
+        float32 or float16; converted one frame at a time.
     method : str, optional
         A key of `motion4d.flow.METHODS` (its default when None).
     max_side : int or None, default 320
@@ -79,17 +80,23 @@ def estimate_video_flows(
     """
     import cv2
 
-    video = np.asarray(frames, np.float32)
-    nt, h, w = video.shape[:3]
+    nt, h, w = np.shape(frames)[:3]
     hs, ws = fit_size(h, w, max_side)
-    small = resize_images(video, (hs, ws))
+
+    def small(t: int) -> np.ndarray:
+        # one frame at a time: no float32 copy of the whole video (frames may be float16)
+        return resize_images(np.asarray(frames[t : t + 1], np.float32), (hs, ws))[0]
+
     pairs: Iterable = range(nt - 1)
     if progress is not None:
         pairs = progress(pairs)
     out = np.empty((nt - 1, h, w, 2), np.float32)
     scale = np.array([w / ws, h / hs], np.float32)
+    held = (-1, None)  # the last frame of the previous pair is the first of this one
     for t in pairs:
-        f = estimate_flow(small[t], small[t + 1], method=method)
+        first = held[1] if held[0] == t else small(t)
+        held = (t + 1, small(t + 1))
+        f = estimate_flow(first, held[1], method=method)
         if (hs, ws) != (h, w):
             f = cv2.resize(f, (w, h), interpolation=cv2.INTER_LINEAR) * scale
         out[t] = f

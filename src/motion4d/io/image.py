@@ -151,6 +151,8 @@ def resize_images(
     Returns
     -------
     ndarray of shape (N, height, width[, C]), the input's dtype
+        float16 images (which OpenCV does not resize) are resized one at a time in
+        float32 and come back float32.
     """
     import cv2
 
@@ -161,4 +163,7 @@ def resize_images(
         return arr
     interp = cv2.INTER_NEAREST if nearest else cv2.INTER_AREA
     dsize = (int(size[1]), int(size[0]))
-    return np.stack([cv2.resize(a, dsize, interpolation=interp) for a in arr])
+    cast = np.float32 if arr.dtype == np.float16 else arr.dtype
+    return np.stack(
+        [cv2.resize(a.astype(cast, copy=False), dsize, interpolation=interp) for a in arr]
+    )

@@ -598,18 +598,22 @@ def gmm_color_cost(
     max_samples: int = 20000,
     max_cost: float = 30.0,
     rng: int | np.random.Generator | None = 0,
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
     """Negative log-likelihood of each pixel's colour under a GMM of each layer [5]_.
 
     One Gaussian mixture (full covariances, scikit-learn EM) per layer is fitted
     to at most `max_samples` pixels of that layer drawn over all the frames (an
     appearance model per video, as in Papazoglou & Ferrari [6]_); the densities
-    are evaluated once on a 32^3 colour lattice and looked up per pixel. Costs
-    are shifted so the best layer of each pixel costs 0, and clipped.
+    are evaluated once on a 32^3 colour lattice, which each pixel's colour code
+    indexes. Costs are shifted so the best layer of each colour costs 0, and
+    clipped. The cost of layer l at pixel (t, y, x) is ``table[l, codes[t, y, x]]``:
+    the video's costs are looked up a frame at a time, never held for every layer
+    and frame at once.
 
     Parameters
     ----------
     frames : ndarray of shape (T, H, W, 3), float in [0, 1]
+        float32 or float16; converted one frame at a time.
     labels : ndarray of shape (T, H, W), int
         Current labels (negative = not used).
     num_labels : int
@@ -620,9 +624,11 @@ def gmm_color_cost(
 
     Returns
     -------
-    ndarray of shape (L, T, H, W), float32
-        Costs in nats; a layer with fewer pixels than components gets the
-        uniform cost 0.
+    table : ndarray of shape (L, 32**3), float32
+        Costs in nats of each colour code; a layer with fewer pixels than
+        components gets the uniform cost 0.
+    codes : ndarray of shape (T, H, W), uint16
+        The colour code of each pixel.
 
     References
     ----------
@@ -631,18 +637,24 @@ def gmm_color_cost(
     """
     from sklearn.mixture import GaussianMixture
 
-    fr = np.asarray(frames, np.float32)
     lab = np.asarray(labels)
     gen = np.random.default_rng(rng)
     b = _GMM_BINS
-    q = np.clip((fr * b).astype(np.int32), 0, b - 1)
-    codes = (q[..., 0] * b + q[..., 1]) * b + q[..., 2]
+    codes = np.empty(lab.shape, np.min_scalar_type(b**3 - 1))
+    for t in range(len(lab)):
+        q = np.clip((np.asarray(frames[t], np.float32) * b).astype(np.int32), 0, b - 1)
+        codes[t] = (q[..., 0] * b + q[..., 1]) * b + q[..., 2]
     grid = np.stack(np.meshgrid(*[np.arange(b)] * 3, indexing="ij"), -1).reshape(-1, 3)
     centres = (grid + 0.5) / b
-    flat = fr.reshape(-1, 3)
+    flat = np.asarray(frames).reshape(-1, 3)
+    npix = lab[0].size
+    index = np.int32 if lab.size < 2**31 else np.int64
     nll = np.zeros((num_labels, b**3))
     for k in range(num_labels):
-        idx = np.flatnonzero(lab.ravel() == k)
+        # the flat indices of the layer's pixels, a frame at a time (no whole-video mask)
+        idx = np.concatenate(
+            [np.flatnonzero(lab[t] == k).astype(index) + index(t * npix) for t in range(len(lab))]
+        )
         if len(idx) < 10 * num_components:
             continue
         idx = gen.choice(idx, min(len(idx), max_samples), replace=False)
@@ -651,8 +663,7 @@ def gmm_color_cost(
             covariance_type="full",
             reg_covar=1e-3,
             random_state=int(gen.integers(2**31)),
-        ).fit(flat[idx])
+        ).fit(flat[idx].astype(np.float32))
         nll[k] = -gmm.score_samples(centres)
     nll -= nll.min(axis=0, keepdims=True)
-    nll = np.minimum(nll, max_cost).astype(np.float32)
-    return nll[:, codes]
+    return np.minimum(nll, max_cost).astype(np.float32), codes

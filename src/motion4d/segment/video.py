@@ -132,11 +132,13 @@ VIDEO_METHODS: Registry[Callable[..., np.ndarray]] = Registry("video segmentatio
 """Registered dense video segmentation methods in listing order; the first is the default.
 
 Each function is called as ``function(frames, flows, motion, *, num_layers, rng, **options)
--> labels`` with frames (T, H, W, 3) float32, flows (T-1, H, W, 2), motion (T, H, W, 2)
-(forward flow, and for the last frame the negated backward flow), and labels (T, H, W) int
-with arbitrary ids. ``meta["needs_flow"]`` says whether `segment_video` must estimate dense
-flow for it; ``meta["video_ids"]`` (default False) that its ids already name the same layer
-in every frame (no per-frame relabelling then).
+-> labels`` with frames (T, H, W, 3) float16 in [0, 1], flows (T-1, H, W, 2) float16 (a view
+of motion), motion (T, H, W, 2) float16 (forward flow, and for the last frame the negated
+backward flow), and labels (T, H, W) int with arbitrary ids. They are stored at half precision
+for the whole video (`WORK_DTYPE`): a method converts one frame at a time.
+``meta["needs_flow"]`` says whether `segment_video` must estimate dense flow for it;
+``meta["video_ids"]`` (default False) that its ids already name the same layer in every
+frame (no per-frame relabelling then).
 """
 
 VIDEO_METHODS.register(
@@ -202,13 +204,22 @@ VIDEO_METHODS.register(
 )
 
 
+WORK_DTYPE = np.float16
+"""Storage of the working frames and motion of `segment_video`, the arrays it holds for the
+whole video: float16 keeps 11 significant bits (frames: errors below 2.5e-4, a sixteenth of
+an 8-bit grey level; flow: below 0.016 px up to 32 px of motion) at half the memory of
+float32. Every consumer converts a frame at a time to float32 (`check_image`,
+`check_flow`)."""
+
+
 def _check_frames(
     frames: Iterable[np.ndarray] | np.ndarray, max_side: int | None
 ) -> tuple[np.ndarray, tuple[int, int]]:
     """Validate the frames and shrink each to the working size as it arrives.
 
-    Returns the (T, hs, ws, 3) float32 working frames and the input size (h, w): only one
-    full-size frame is held at a time, so a long or large video costs its working size.
+    Returns the (T, hs, ws, 3) working frames, float16 in [0, 1] (`WORK_DTYPE`), and the
+    input size (h, w): only one full-size frame is held at a time, so a long or large video
+    costs its working size, 6 bytes per pixel and frame.
     """
     out = []
     size = None
@@ -224,10 +235,13 @@ def _check_frames(
                 f"frames change size: frames[0] is {size[1]}x{size[0]}, "
                 f"frames[{t}] is {img.shape[1]}x{img.shape[0]}"
             )
-        out.append(resize_images(img[None], work)[0])
+        out.append(resize_images(img[None], work)[0].astype(WORK_DTYPE))
     if len(out) < 2:
         raise ValueError(f"frames must hold at least 2 frames; got {len(out)}")
-    return np.stack(out), size
+    video = np.empty((len(out), *out[0].shape), WORK_DTYPE)
+    for t in range(len(out)):  # np.stack would hold every frame twice at its peak
+        video[t], out[t] = out[t], None
+    return video, size
 
 
 def segment_video(
@@ -316,7 +330,12 @@ def segment_video(
         )
     else:
         fl = np.zeros((nt - 1, hs, ws, 2), np.float32)
-    motion = np.concatenate([fl, backward_flow_from_forward(fl[-1])[None]], axis=0)
+    # one array holds both, at half precision: the flows are a view of the motion
+    motion = np.empty((nt, hs, ws, 2), WORK_DTYPE)
+    motion[:-1] = fl
+    motion[-1] = backward_flow_from_forward(fl[-1])
+    del fl
+    fl = motion[:-1]
     gen = np.random.default_rng(rng)
     raw = spec.function(work, fl, motion, num_layers=num_layers, rng=gen, **options)
     raw = np.asarray(raw, np.int32)
@@ -334,4 +353,4 @@ def segment_video(
     labels = labels.astype(np.int32)
     seconds = time.perf_counter() - start
     message = "" if (labels >= 0).any() else "no pixel could be assigned to a layer"
-    return VideoSegmentation(labels, fl.astype(np.float32), name, seconds, message)
+    return VideoSegmentation(labels, fl.astype(np.float32, copy=False), name, seconds, message)

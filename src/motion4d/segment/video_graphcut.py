@@ -110,9 +110,11 @@ def graphcut_labels(
     num_sub = k - 1 + int(background_layers)
     sub = kmeans_video_layers(motion, num_sub, rng)
     merged = merge_similar_layers(sub[:, ::stride, ::stride], coarse)
-    sub = apply_merges(sub, sub[:, ::stride, ::stride], merged)
+    # the video-long label maps of the passes at 2 bytes a pixel (ids stay below num_sub)
+    ids = np.int16 if num_sub < 2**15 else np.int32
+    sub = apply_merges(sub, sub[:, ::stride, ::stride], merged).astype(ids)
     group = group_layers(sub, motion, k)
-    seg = np.where(sub >= 0, group[np.maximum(sub, 0)], -1)
+    seg = np.where(sub >= 0, group[np.maximum(sub, 0)], -1).astype(ids)
     if not refine or k < 2:
         return seg
     k = int(group.max()) + 1
@@ -199,7 +201,7 @@ def grabcut_pass(
         )
         cost = np.stack([layer_cost[group == g].min(axis=0) for g in range(k)])
         if color is not None:
-            cost = cost + color_weight * color[:, t]
+            cost = cost + color_weight * color[0][:, color[1][t]]
         if t > 0 and temporal_weight > 0:
             prop = temporal.propagate_labels(out[t - 1], flows[t - 1])
             cost = cost + temporal_weight * temporal_data_cost(prop, k)
