@@ -317,24 +317,26 @@ def segment_video(
     if num_layers is not None:
         # at most one layer per 12 x 12 pixels of the working frame
         num_layers = check_int(num_layers, "num_layers", minimum=1, maximum=max(1, hs * ws // 144))
+    # one array holds the motion at half precision, and the flows are a view of it
+    motion = np.empty((nt, hs, ws, 2), WORK_DTYPE)
     if flows is not None:
-        fl = np.asarray(flows)
-        if fl.shape != (nt - 1, h, w, 2):
-            raise ValueError(f"flows must have shape {(nt - 1, h, w, 2)}; got {fl.shape}")
-        fl = np.stack([check_flow(f, "flows") for f in fl])
-    if flows is not None:
-        fl = resize_images(np.nan_to_num(fl), (hs, ws)) * np.array([ws / w, hs / h], np.float32)
+        given = np.asarray(flows)
+        if given.shape != (nt - 1, h, w, 2):
+            raise ValueError(f"flows must have shape {(nt - 1, h, w, 2)}; got {given.shape}")
+        scale = np.array([ws / w, hs / h], np.float32)
+        for t, f in enumerate(given):  # a frame at a time: no float32 copy of the video
+            last = resize_images(np.nan_to_num(check_flow(f, "flows"))[None], (hs, ws))[0]
+            motion[t] = last = last * scale
     elif spec.meta["needs_flow"]:
         fl = estimate_video_flows(
             work, method=flow_method, max_side=flow_max_side, progress=progress
         )
+        motion[:-1], last = fl, fl[-1]
+        del fl
     else:
-        fl = np.zeros((nt - 1, hs, ws, 2), np.float32)
-    # one array holds both, at half precision: the flows are a view of the motion
-    motion = np.empty((nt, hs, ws, 2), WORK_DTYPE)
-    motion[:-1] = fl
-    motion[-1] = backward_flow_from_forward(fl[-1])
-    del fl
+        last = np.zeros((hs, ws, 2), np.float32)
+        motion[:-1] = last
+    motion[-1] = backward_flow_from_forward(last)
     fl = motion[:-1]
     gen = np.random.default_rng(rng)
     raw = spec.function(work, fl, motion, num_layers=num_layers, rng=gen, **options)
