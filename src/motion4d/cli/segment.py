@@ -161,7 +161,8 @@ def segment_command(
                 "segmentation needs at least 2"
             ) from None
         raise
-    labels = result.labels
+    labels, num_layers = result.labels, result.num_layers
+    del result  # its flows are not written: the write pass holds the labels only
     encode_label_map(labels)  # fails before anything is written when the layers do not fit
     output.mkdir(exist_ok=True)
     written = 0
@@ -175,6 +176,5 @@ def segment_command(
     if written != count:
         raise UserError(f"{video!r} gave {written} frames on the second read, {count} first")
     typer.echo(
-        f"wrote {count} label maps ({result.num_layers} layers, method {name}) and "
-        f"overlay.mp4 to {output}"
+        f"wrote {count} label maps ({num_layers} layers, method {name}) and overlay.mp4 to {output}"
     )
