@@ -132,11 +132,13 @@ VIDEO_METHODS: Registry[Callable[..., np.ndarray]] = Registry("video segmentatio
 """Registered dense video segmentation methods in listing order; the first is the default.
 
 Each function is called as ``function(frames, flows, motion, *, num_layers, rng, **options)
--> labels`` with frames (T, H, W, 3) float32, flows (T-1, H, W, 2), motion (T, H, W, 2)
-(forward flow, and for the last frame the negated backward flow), and labels (T, H, W) int
-with arbitrary ids. ``meta["needs_flow"]`` says whether `segment_video` must estimate dense
-flow for it; ``meta["video_ids"]`` (default False) that its ids already name the same layer
-in every frame (no per-frame relabelling then).
+-> labels`` with frames (T, H, W, 3) float16 in [0, 1], flows (T-1, H, W, 2) float16 (a view
+of motion), motion (T, H, W, 2) float16 (forward flow, and for the last frame the negated
+backward flow), and labels (T, H, W) int with arbitrary ids. They are stored at half precision
+for the whole video (`WORK_DTYPE`): a method converts one frame at a time.
+``meta["needs_flow"]`` says whether `segment_video` must estimate dense flow for it;
+``meta["video_ids"]`` (default False) that its ids already name the same layer in every
+frame (no per-frame relabelling then).
 """
 
 VIDEO_METHODS.register(
@@ -202,13 +204,22 @@ VIDEO_METHODS.register(
 )
 
 
+WORK_DTYPE = np.float16
+"""Storage of the working frames and motion of `segment_video`, the arrays it holds for the
+whole video: float16 keeps 11 significant bits (frames: errors below 2.5e-4, a sixteenth of
+an 8-bit grey level; flow: below 0.016 px up to 32 px of motion) at half the memory of
+float32. Every consumer converts a frame at a time to float32 (`check_image`,
+`check_flow`)."""
+
+
 def _check_frames(
     frames: Iterable[np.ndarray] | np.ndarray, max_side: int | None
 ) -> tuple[np.ndarray, tuple[int, int]]:
     """Validate the frames and shrink each to the working size as it arrives.
 
-    Returns the (T, hs, ws, 3) float32 working frames and the input size (h, w): only one
-    full-size frame is held at a time, so a long or large video costs its working size.
+    Returns the (T, hs, ws, 3) working frames, float16 in [0, 1] (`WORK_DTYPE`), and the
+    input size (h, w): only one full-size frame is held at a time, so a long or large video
+    costs its working size, 6 bytes per pixel and frame.
     """
     out = []
     size = None
@@ -224,10 +235,13 @@ def _check_frames(
                 f"frames change size: frames[0] is {size[1]}x{size[0]}, "
                 f"frames[{t}] is {img.shape[1]}x{img.shape[0]}"
             )
-        out.append(resize_images(img[None], work)[0])
+        out.append(resize_images(img[None], work)[0].astype(WORK_DTYPE))
     if len(out) < 2:
         raise ValueError(f"frames must hold at least 2 frames; got {len(out)}")
-    return np.stack(out), size
+    video = np.empty((len(out), *out[0].shape), WORK_DTYPE)
+    for t in range(len(out)):  # np.stack would hold every frame twice at its peak
+        video[t], out[t] = out[t], None
+    return video, size
 
 
 def segment_video(
@@ -294,6 +308,15 @@ def segment_video(
     ValueError
         Fewer than two frames, frames of changing size, unknown method, `flows`
         of the wrong shape, or `num_layers` below 1 or above what the frame holds.
+
+    Notes
+    -----
+    The methods see the whole video, so memory grows with its length at the working
+    size (`max_side`), never with the frames' size: the frames (float16, 6 bytes per
+    pixel), the motion (float16, 4), and in the default method the label maps of the
+    graph-cut passes (int16, 2 bytes each, four at once) and the colour codes (2), about
+    24 bytes per working pixel and frame: 5.5 MB a frame at 640x360, 1.7 GB for 300
+    frames. ``tests/segment/test_video_memory.py`` holds it below 40 bytes.
     """
     start = time.perf_counter()
     spec = VIDEO_METHODS.get(method)
@@ -303,20 +326,27 @@ def segment_video(
     if num_layers is not None:
         # at most one layer per 12 x 12 pixels of the working frame
         num_layers = check_int(num_layers, "num_layers", minimum=1, maximum=max(1, hs * ws // 144))
+    # one array holds the motion at half precision, and the flows are a view of it
+    motion = np.empty((nt, hs, ws, 2), WORK_DTYPE)
     if flows is not None:
-        fl = np.asarray(flows)
-        if fl.shape != (nt - 1, h, w, 2):
-            raise ValueError(f"flows must have shape {(nt - 1, h, w, 2)}; got {fl.shape}")
-        fl = np.stack([check_flow(f, "flows") for f in fl])
-    if flows is not None:
-        fl = resize_images(np.nan_to_num(fl), (hs, ws)) * np.array([ws / w, hs / h], np.float32)
+        given = np.asarray(flows)
+        if given.shape != (nt - 1, h, w, 2):
+            raise ValueError(f"flows must have shape {(nt - 1, h, w, 2)}; got {given.shape}")
+        scale = np.array([ws / w, hs / h], np.float32)
+        for t, f in enumerate(given):  # a frame at a time: no float32 copy of the video
+            last = resize_images(np.nan_to_num(check_flow(f, "flows"))[None], (hs, ws))[0]
+            motion[t] = last = last * scale
     elif spec.meta["needs_flow"]:
         fl = estimate_video_flows(
             work, method=flow_method, max_side=flow_max_side, progress=progress
         )
+        motion[:-1], last = fl, fl[-1]
+        del fl
     else:
-        fl = np.zeros((nt - 1, hs, ws, 2), np.float32)
-    motion = np.concatenate([fl, backward_flow_from_forward(fl[-1])[None]], axis=0)
+        last = np.zeros((hs, ws, 2), np.float32)
+        motion[:-1] = last
+    motion[-1] = backward_flow_from_forward(last)
+    fl = motion[:-1]
     gen = np.random.default_rng(rng)
     raw = spec.function(work, fl, motion, num_layers=num_layers, rng=gen, **options)
     raw = np.asarray(raw, np.int32)
@@ -334,4 +364,4 @@ def segment_video(
     labels = labels.astype(np.int32)
     seconds = time.perf_counter() - start
     message = "" if (labels >= 0).any() else "no pixel could be assigned to a layer"
-    return VideoSegmentation(labels, fl.astype(np.float32), name, seconds, message)
+    return VideoSegmentation(labels, fl.astype(np.float32, copy=False), name, seconds, message)
