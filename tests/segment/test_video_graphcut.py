@@ -5,13 +5,12 @@ import pytest
 
 from motion4d.segment.graphcut import alpha_expansion, grabcut_weights
 from motion4d.segment.video_graphcut import (
-    apply_merges,
     grabcut_pass,
     graphcut_labels,
     group_layers,
     kmeans_video_layers,
     layer_motion_cost,
-    match_clusters,
+    link_clusters,
     merge_similar_layers,
     near_boundaries,
 )
@@ -36,13 +35,51 @@ def test_kmeans_video_layers_background_zero_and_ids_kept():
         np.testing.assert_array_equal(layers[t], truth)
 
 
-def test_match_clusters_permutes_to_the_reference():
-    ref = np.repeat(np.arange(3), 4).reshape(3, 4).astype(np.int32)
-    perm = np.array([2, 0, 1])[ref]
-    perm[0, 0] = -1
-    out = match_clusters(perm, ref, 3)
-    assert out[0, 0] == -1
-    np.testing.assert_array_equal(out.ravel()[1:], ref.ravel()[1:])
+def test_link_clusters_continues_layers_and_starts_new_ones():
+    ref = np.zeros((20, 20), np.int32)
+    ref[:, 10:] = 5  # the previous frame: layers 0 (left) and 5 (right)
+    lab = np.zeros((20, 20), np.int32)
+    lab[:, 6:10] = 1  # k-means split the left layer in two pieces
+    lab[:, 10:] = 2
+    lab[:3, 14:18] = 3  # a new region inside layer 5, too small to hold most of it
+    out, next_id = link_clusters(lab, ref, 6)
+    # one to one: the larger piece keeps 0, the other piece and the new region get new ids
+    assert (out[:, :6] == 0).all() and (out[3:, 10:] == 5).all()
+    assert {int(out[0, 7]), int(out[0, 15])} == {6, 7} and next_id == 8
+    # a layer absent from the reference comes back where it was last seen
+    last = np.zeros((20, 20), bool)
+    last[:3, 13:19] = True
+    out, next_id = link_clusters(lab, ref, 6, dormant={3: last})
+    assert (out[:3, 14:18] == 3).all() and next_id == 7
+
+
+def test_an_object_keeps_its_layer_through_a_frame_where_it_slows_down():
+    # issue 12 (identities swapped on cup.mp4): a square moving 2 px per frame slows to
+    # 0.8 px for one frame, before a static wall whose flow is noise plus a blob of flow
+    # leaking into it in a new place every frame; k-means over-segments into 5 clusters
+    h, w, nt = 48, 64, 8
+    speed = [2.0, 2.0, 2.0, 0.8, 2.0, 2.0, 2.0, 2.0]
+    rng = np.random.default_rng(0)
+    flow = rng.normal(0.0, 0.1, (nt, h, w, 2)).astype(np.float32)
+    ys, xs = np.mgrid[0:h, 0:w]
+    truth = np.zeros((nt, h, w), bool)
+    x = 8.0
+    for t in range(nt):
+        cy, cx = rng.uniform(5, 14), rng.uniform(5, w - 5)
+        bump = 1.5 * np.exp(-((ys - cy) ** 2 + (xs - cx) ** 2) / (2 * 5.0**2))
+        flow[t, ..., 0] += bump
+        flow[t, ..., 1] -= bump
+        x0 = int(round(x))
+        truth[t, 24:36, x0 : x0 + 12] = True
+        flow[t][truth[t]] = (speed[t], 0.0)
+        x += speed[t]
+    layers = kmeans_video_layers(flow, 5, np.random.default_rng(0))
+    ids = [np.bincount(layers[t][truth[t]]).argmax() for t in range(nt)]
+    assert len(set(ids)) == 1 and ids[0] != 0
+    for t in range(nt):
+        assert (layers[t][truth[t]] == ids[0]).mean() > 0.9
+        # the wall keeps id 0 (a permutation of 5 cluster ids per frame kept 30-55 %)
+        assert (layers[t][~truth[t]] == 0).mean() > 0.9
 
 
 def test_merge_joins_pieces_of_one_motion_only():
@@ -58,14 +95,6 @@ def test_merge_joins_pieces_of_one_motion_only():
     assert len(np.unique(merged[0][labels != 3])) == 1
     assert np.all(merged[0][labels == 3] == merged[0][20, 30])
     assert merged[0][20, 30] != merged[0][0, 0]
-
-
-def test_apply_merges_carries_a_coarse_merge_to_full_resolution():
-    layers = np.array([[[0, 1, 2, 3], [3, 2, 1, -1]]], np.int32)
-    before = np.array([[[0, 1, 2, 3]]], np.int32)
-    after = np.array([[[0, 0, 2, 2]]], np.int32)  # 1 joins 0, 3 joins 2
-    out = apply_merges(layers, before, after)
-    np.testing.assert_array_equal(out, [[[0, 0, 1, 1], [1, 1, 0, -1]]])
 
 
 def test_group_layers_sends_camera_layers_to_the_background():

@@ -2,10 +2,13 @@
 
 The pipeline of `graphcut_labels`, one step per function (each is tested on its own):
 
-1. `kmeans_video_layers`: k-means of each frame's flow into more layers than asked, ids
-   kept along the flow (`match_clusters`), the background (`background_label`) as 0;
-2. `merge_similar_layers` / `apply_merges`: layers that one motion describes merge (Wang &
-   Adelson [1]_), found on a coarse grid and carried to full resolution;
+1. `kmeans_video_layers`: k-means of each frame's flow into more clusters than asked,
+   linked over time into layers (`link_clusters`: by overlap with the previous frame's
+   layers carried along the flow, a few frames' memory, new ids for new layers), the
+   background (`background_label`) as 0; layers of too little support over time are
+   absorbed (`motion4d.segment.layer_support.prune_layers`);
+2. `merge_similar_layers`: layers that one motion describes merge (Wang & Adelson [1]_);
+   steps 1-3 run on a grid of about 320 pixels;
 3. `group_layers`: the most object-like layers are the objects (`select_objects`), the
    others, camera-induced layers of the background, group 0;
 4. `grabcut_pass` (repeated, GrabCut [3]_): a motion cost per group (`layer_motion_cost`:
@@ -33,6 +36,7 @@ from motion4d._validate import check_int
 from motion4d.io.image import resize_images
 from motion4d.segment import temporal
 from motion4d.segment.layer_naming import background_label, name_layers, select_objects
+from motion4d.segment.layer_support import prune_layers
 from motion4d.segment.motion_layers import (
     fit_affine_flow,
     fit_homography_flow,
@@ -42,13 +46,12 @@ from motion4d.segment.motion_layers import (
 )
 
 __all__ = [
-    "apply_merges",
     "grabcut_pass",
     "graphcut_labels",
     "group_layers",
     "kmeans_video_layers",
     "layer_motion_cost",
-    "match_clusters",
+    "link_clusters",
     "merge_similar_layers",
     "near_boundaries",
 ]
@@ -108,13 +111,16 @@ def graphcut_labels(
     else:
         k = num_layers
     num_sub = k - 1 + int(background_layers)
-    sub = kmeans_video_layers(motion, num_sub, rng)
-    merged = merge_similar_layers(sub[:, ::stride, ::stride], coarse)
-    sub = apply_merges(sub, sub[:, ::stride, ::stride], merged)
-    group = group_layers(sub, motion, k)
-    seg = np.where(sub >= 0, group[np.maximum(sub, 0)], -1)
+    csub = kmeans_video_layers(coarse, num_sub, rng, step=stride)
+    csub = merge_similar_layers(prune_layers(csub), coarse)
+    group = group_layers(csub, coarse, k)
+    ids, inverse = np.unique(csub, return_inverse=True)  # compact ids (-1 first if any)
+    csub = (inverse.reshape(csub.shape) - int(ids[0] < 0)).astype(np.int32)
+    group = group[ids[ids >= 0]]
+    cseg = np.where(csub >= 0, group[np.maximum(csub, 0)], -1)
+    h, w = frames.shape[1:3]
     if not refine or k < 2:
-        return seg
+        return resize_images(cseg, (h, w), nearest=True)
     k = int(group.max()) + 1
     passes = {
         "group": group,
@@ -131,22 +137,21 @@ def graphcut_labels(
     if num_iter > 0 and stride > 1 and band is not None:
         # multilevel banded graph cuts: the first pass on the coarse grid, the
         # others at full resolution near the boundaries it found
-        h, w = frames.shape[1:3]
         cseg, csub = grabcut_pass(
             resize_images(frames, coarse.shape[1:3]),
             coarse,
             coarse[:-1] / stride,
-            seg[:, ::stride, ::stride],
-            sub[:, ::stride, ::stride],
+            cseg,
+            csub,
             band=None,
             **passes,
         )
-        seg = resize_images(cseg, (h, w), nearest=True)
-        sub = resize_images(csub, (h, w), nearest=True)
         num_iter -= 1
         first_band, done = band, 1
     else:
         first_band, done = None, 0
+    seg = resize_images(cseg, (h, w), nearest=True)
+    sub = resize_images(csub, (h, w), nearest=True)
     for it in range(num_iter):
         prev = seg
         seg, sub = grabcut_pass(
@@ -220,38 +225,111 @@ def grabcut_pass(
 
 
 def kmeans_video_layers(
-    motion: np.ndarray, num_labels: int, rng: np.random.Generator
+    motion: np.ndarray,
+    num_labels: int,
+    rng: np.random.Generator,
+    *,
+    step: float = 1.0,
+    min_overlap: float = 0.5,
+    memory: int = 5,
 ) -> np.ndarray:
-    """K-means of each frame's flow, ids kept over time, the background as label 0."""
+    """K-means of each frame's flow, clusters linked over time into layers (0 = background).
+
+    Each frame's flow is clustered into `num_labels` clusters (k-means over-segments the
+    motions on purpose), and clusters that one motion describes are merged at once
+    (`merge_similar_layers` on the frame). The clusters are then linked one to one to the
+    layers of the previous frame carried along the flow (`link_clusters`); a cluster that
+    continues no layer revives a layer last seen at most `memory` frames before on the
+    same pixels, or starts a new layer. The ids therefore name one layer over the whole
+    video, as long as it lives (a number of layers not bounded by `num_labels`: the
+    earlier scheme, a permutation of the `num_labels` cluster ids in every frame, gave a
+    layer's id to whatever cluster overlapped it when the clusters changed, and so swapped
+    identities); `merge_similar_layers` on the video joins the layers that one motion
+    describes. `step` is the grid spacing of `motion` in pixels of its flow vectors (a
+    subsampled flow keeps the vectors of full resolution).
+    """
     from motion4d.segment.flow_cluster import kmeans_flow
 
     nt, h, w = motion.shape[:3]
     out = np.full((nt, h, w), -1, np.int32)
+    seen: dict[int, tuple[int, np.ndarray]] = {}
+    next_id = 0
     for t in range(nt):
         lab = kmeans_flow(motion[t], num_labels, rng=rng)
+        # clusters of one motion are one layer in this frame already
+        lab = merge_similar_layers(lab[None], motion[t][None])[0]
         if t == 0:
             bg = max(background_label(lab), 0)
             lut = np.arange(num_labels)
             lut[[0, bg]] = lut[[bg, 0]]
-            lab = np.where(lab >= 0, lut[np.maximum(lab, 0)], -1)
+            lab = np.where(lab >= 0, lut[np.maximum(lab, 0)], -1).astype(np.int32)
+            next_id = num_labels
         else:
-            ref = temporal.propagate_labels(out[t - 1], motion[t - 1])
-            lab = match_clusters(lab, ref, num_labels)
+            ref = temporal.propagate_labels(out[t - 1], motion[t - 1] / step)
+            dormant = {i: m for i, (last, m) in seen.items() if t - last <= memory}
+            lab, next_id = link_clusters(
+                lab, ref, next_id, dormant=dormant, min_overlap=min_overlap
+            )
         out[t] = lab
+        for i in np.unique(lab[lab >= 0]):
+            seen[int(i)] = (t, lab == i)
     return out
 
 
-def match_clusters(labels: np.ndarray, reference: np.ndarray, num_labels: int) -> np.ndarray:
-    """Permute cluster ids 0..K-1 of `labels` to agree most with `reference` (Hungarian)."""
-    from scipy.optimize import linear_sum_assignment
+def link_clusters(
+    labels: np.ndarray,
+    reference: np.ndarray,
+    next_id: int,
+    *,
+    dormant: dict[int, np.ndarray] | None = None,
+    min_overlap: float = 0.5,
+) -> tuple[np.ndarray, int]:
+    """Give the clusters of `labels` the ids of the layers of `reference` they continue.
 
-    ok = (labels >= 0) & (reference >= 0)
-    overlap = np.zeros((num_labels, num_labels))
-    np.add.at(overlap, (labels[ok], reference[ok]), 1.0)
-    rows, cols = linear_sum_assignment(-overlap)
-    lut = np.arange(num_labels)
-    lut[rows] = cols
-    return np.where(labels >= 0, lut[np.maximum(labels, 0)], -1).astype(np.int32)
+    Clusters and layers of `reference` (the previous frame's layers carried along the
+    flow) are paired one to one, greedily by decreasing overlap (the matching of
+    overlap-based trackers), where the overlap is at least `min_overlap` of the cluster
+    or of the layer (the cluster continues the layer, or the layer lives on in it). An unpaired cluster is
+    paired the same way with the `dormant` layers (ids absent from `reference`, with the
+    mask where each was last seen), and takes a new id `next_id`, `next_id + 1`, ...
+    otherwise. One to one, a layer's id cannot spread to the clusters around it: the
+    pieces of a layer that k-means split get new ids, which `merge_similar_layers` joins
+    again by their motions.
+
+    Returns
+    -------
+    labels : ndarray of shape (H, W), int32
+        The linked ids (-1 kept).
+    next_id : int
+        The first id still unused.
+    """
+    clusters = [int(c) for c in np.unique(labels[labels >= 0])]
+    masks = {c: labels == c for c in clusters}
+    candidates = [{int(i): reference == i for i in np.unique(reference[reference >= 0])}]
+    candidates.append({i: m for i, m in (dormant or {}).items() if i not in candidates[0]})
+    lut: dict[int, int] = {}
+    for layers in candidates:
+        free = [c for c in clusters if c not in lut]
+        ids = list(layers)
+        if not free or not ids:
+            continue
+        overlap = np.array([[np.count_nonzero(masks[c] & layers[i]) for i in ids] for c in free])
+        size_c = np.array([masks[c].sum() for c in free])[:, None]
+        size_l = np.array([layers[i].sum() for i in ids])[None]
+        ok = (overlap >= min_overlap * size_c) | (overlap >= min_overlap * size_l)
+        # greedy by decreasing overlap: a layer continues in the cluster that holds most
+        # of it (the largest piece of a wall that k-means split keeps the wall's id)
+        taken: set[int] = set()
+        for r, c in zip(*np.unravel_index(np.argsort(-overlap, axis=None), overlap.shape)):
+            if ok[r, c] and overlap[r, c] > 0 and free[r] not in lut and c not in taken:
+                lut[free[r]] = ids[c]
+                taken.add(c)
+    out = np.full(labels.shape, -1, np.int32)
+    for c in clusters:
+        if c not in lut:
+            lut[c], next_id = next_id, next_id + 1
+        out[masks[c]] = lut[c]
+    return out, next_id
 
 
 def merge_similar_layers(
@@ -264,61 +342,78 @@ def merge_similar_layers(
 ) -> np.ndarray:
     """Merge layers whose motions predict the same flow (Wang & Adelson's merging).
 
-    A homography is fitted to each layer on up to `num_frames` frames spread
-    over the video. Two layers move as one when, on the pixels of both, the
-    flows their two motions predict differ (median distance over the pixels,
-    then over the frames) by less than ``max(min_distance, noise_factor * r)``
-    pixels, r being the larger of the two layers' median fitting residuals: a
-    difference their own fitting noise explains. The closest pair merges first
-    and the test repeats until no pair passes, so over-clustering the flow
-    splits nothing that moves as one.
+    A homography is fitted to each layer in the frames where it holds at least 50
+    pixels. Two layers move as one when, on up to `num_frames` frames spread over
+    those that hold both, the flows their two motions predict on the pixels of both
+    differ (median distance over the pixels, then over the frames) by less than
+    ``max(min_distance, noise_factor * r)`` pixels, r being the median over those
+    frames of the larger of the two layers' median fitting residuals: a difference
+    their own fitting noise explains. The closest pair merges first and the test
+    repeats (only the merged layer's fits are redone) until no pair passes, so
+    over-clustering the flow splits nothing that moves as one.
     """
     nt, h, w = motion.shape[:3]
-    frames = np.unique(np.linspace(0, nt - 1, min(nt, num_frames)).round().astype(int))
     out = layers.copy()
-    while True:
-        ids = [int(i) for i in np.unique(out[out >= 0])]
-        fits = {}
-        for i in ids:
-            for t in frames:
-                mask = out[t] == i
-                model = fit_homography_flow(motion[t], mask) if mask.sum() >= 50 else None
-                if model is not None:
-                    pred = predicted_flow(model, h, w)
-                    r = np.linalg.norm(pred - motion[t], axis=-1)[mask]
-                    fits[i, t] = (pred, float(np.nanmedian(r)))
-        best, best_margin = None, 0.0
-        for a, i in enumerate(ids):
-            for j in ids[a + 1 :]:
-                dists, noise = [], []
-                for t in frames:
-                    if (i, t) not in fits or (j, t) not in fits:
-                        continue
-                    union = (out[t] == i) | (out[t] == j)
-                    d = np.linalg.norm(fits[i, t][0] - fits[j, t][0], axis=-1)[union]
-                    dists.append(float(np.nanmedian(d)))
-                    noise.append(max(fits[i, t][1], fits[j, t][1]))
-                if not dists:
-                    continue
-                limit = max(min_distance, noise_factor * float(np.median(noise)))
-                margin = float(np.median(dists)) / limit
-                if margin < 1.0 and (best is None or margin < best_margin):
-                    best, best_margin = (i, j), margin
-        if best is None:
-            return out
-        out[out == best[1]] = best[0]
+    fits: dict[tuple[int, int], tuple[np.ndarray, float] | None] = {}
+
+    def fit(i: int, t: int):
+        if (i, t) not in fits:
+            mask = out[t] == i
+            model = fit_homography_flow(motion[t], mask) if mask.sum() >= 50 else None
+            if model is not None:
+                ys, xs = np.nonzero(mask)
+                r = np.linalg.norm(_flow_at(model, xs, ys) - motion[t][ys, xs], axis=-1)
+                model = (model, float(np.nanmedian(r)))
+            fits[i, t] = model
+        return fits[i, t]
+
+    def margin(i: int, j: int) -> float:
+        both = np.flatnonzero(present[i] & present[j])
+        if not len(both):
+            return np.inf
+        pick = both[np.unique(np.linspace(0, len(both) - 1, min(len(both), num_frames)).round().astype(int))]
+        dists, noise = [], []
+        for t in pick:
+            fi, fj = fit(i, t), fit(j, t)
+            if fi is None or fj is None:
+                continue
+            ys, xs = np.nonzero((out[t] == i) | (out[t] == j))
+            d = np.linalg.norm(_flow_at(fi[0], xs, ys) - _flow_at(fj[0], xs, ys), axis=-1)
+            dists.append(float(np.nanmedian(d)))
+            noise.append(max(fi[1], fj[1]))
+        if not dists:
+            return np.inf
+        limit = max(min_distance, noise_factor * float(np.median(noise)))
+        return float(np.median(dists)) / limit
+
+    ids = [int(i) for i in np.unique(out[out >= 0])]
+    present = {i: (out == i).reshape(nt, -1).sum(axis=1) >= 50 for i in ids}
+    pairs = {(i, j): margin(i, j) for a, i in enumerate(ids) for j in ids[a + 1 :]}
+    while pairs:
+        (i, j), best = min(pairs.items(), key=lambda kv: kv[1])
+        if best >= 1.0:
+            break
+        out[out == j] = i
+        ids.remove(j)
+        present[i] = (out == i).reshape(nt, -1).sum(axis=1) >= 50
+        for key in [k for k in fits if k[0] in (i, j)]:
+            del fits[key]
+        pairs = {p: m for p, m in pairs.items() if j not in p and i not in p}
+        for k in ids:
+            if k != i:
+                pairs[min(i, k), max(i, k)] = margin(min(i, k), max(i, k))
+    return out
 
 
-def apply_merges(layers: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
-    """Carry the merges found on a subsampled copy (`before` -> `after`) to `layers`.
-
-    The merged ids are renumbered 0, 1, ... in their order (0 stays first).
-    """
-    lut = np.arange(int(layers.max()) + 1)
-    sel = before >= 0
-    lut[before[sel]] = after[sel]
-    _, lut = np.unique(lut, return_inverse=True)
-    return np.where(layers >= 0, lut[np.maximum(layers, 0)], -1).astype(np.int32)
+def _flow_at(model: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """(N, 2) flow ``M(x) - x`` that a 3 x 3 motion predicts at the pixels (xs, ys)."""
+    x = xs.astype(np.float64)
+    y = ys.astype(np.float64)
+    d = model[2, 0] * x + model[2, 1] * y + model[2, 2]
+    d = np.where(np.abs(d) < 1e-12, 1e-12, d)
+    u = (model[0, 0] * x + model[0, 1] * y + model[0, 2]) / d - x
+    v = (model[1, 0] * x + model[1, 1] * y + model[1, 2]) / d - y
+    return np.stack([u, v], axis=-1)
 
 
 def group_layers(layers: np.ndarray, motion: np.ndarray, num_groups: int) -> np.ndarray:
