@@ -222,6 +222,33 @@ def homography_minimal(
 
 
 @numba.njit(cache=True)
+def _dlt_normal_matrix(
+    m0: np.ndarray, mu: np.ndarray, mv: np.ndarray, mw: np.ndarray
+) -> np.ndarray:  # pragma: no cover
+    """The symmetric 9x9 matrix of a homography's DLT rows from its 3x3 moment blocks.
+
+    With p = (x, y, 1) and the target (u, v), the rows of point i are
+    (p, 0, -u p) and (0, p, -v p); their normal matrix is made of the upper
+    triangles of the moments m0 = sum p p^T, mu = sum u p p^T, mv = sum v p p^T and
+    mw = sum (u^2 + v^2) p p^T (weighted sums give the Gauss-Newton J^T J).
+    """
+    out = np.zeros((9, 9))
+    for a in range(3):
+        for b in range(a, 3):
+            out[a, b] = m0[a, b]
+            out[3 + a, 3 + b] = m0[a, b]
+            out[a, 6 + b] = -mu[a, b]
+            out[b, 6 + a] = -mu[a, b]
+            out[3 + a, 6 + b] = -mv[a, b]
+            out[3 + b, 6 + a] = -mv[a, b]
+            out[6 + a, 6 + b] = mw[a, b]
+    for a in range(9):
+        for b in range(a):
+            out[a, b] = out[b, a]
+    return out
+
+
+@numba.njit(cache=True)
 def dlt_fit(
     sn: np.ndarray, dn: np.ndarray, idx: np.ndarray, ts: np.ndarray, td_inv: np.ndarray
 ) -> tuple[np.ndarray, bool]:  # pragma: no cover
@@ -252,19 +279,7 @@ def dlt_fit(
                 mu[a, b] += u * pp
                 mv[a, b] += v * pp
                 mw[a, b] += uv2 * pp
-    ata = np.zeros((9, 9))
-    for a in range(3):
-        for b in range(a, 3):
-            ata[a, b] = m0[a, b]
-            ata[3 + a, 3 + b] = m0[a, b]
-            ata[a, 6 + b] = -mu[a, b]
-            ata[b, 6 + a] = -mu[a, b]
-            ata[3 + a, 6 + b] = -mv[a, b]
-            ata[3 + b, 6 + a] = -mv[a, b]
-            ata[6 + a, 6 + b] = mw[a, b]
-    for a in range(9):
-        for b in range(a):
-            ata[a, b] = ata[b, a]
+    ata = _dlt_normal_matrix(m0, mu, mv, mw)
     evals, evecs = np.linalg.eigh(ata)
     out = np.zeros((3, 3))
     if evals[1] <= 1e-16 * max(evals[8], 1e-300):
@@ -475,19 +490,7 @@ def homography_lm_system(
                 mu[a, b] += cu * pp
                 mv[a, b] += cv * pp
                 mw[a, b] += cw * pp
-    jtj = np.zeros((9, 9))
-    for a in range(3):
-        for b in range(a, 3):
-            jtj[a, b] = m0[a, b]
-            jtj[3 + a, 3 + b] = m0[a, b]
-            jtj[a, 6 + b] = -mu[a, b]
-            jtj[b, 6 + a] = -mu[a, b]
-            jtj[3 + a, 6 + b] = -mv[a, b]
-            jtj[3 + b, 6 + a] = -mv[a, b]
-            jtj[6 + a, 6 + b] = mw[a, b]
-    for a in range(9):
-        for b in range(a):
-            jtj[a, b] = jtj[b, a]
+    jtj = _dlt_normal_matrix(m0, mu, mv, mw)
     return jtj, g, cost
 
 
