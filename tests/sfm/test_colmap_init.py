@@ -71,3 +71,21 @@ def test_keeps_the_largest_model_of_all_attempts(tmp_path, monkeypatch):
     best = colmap_engine._incremental(tmp_path, tmp_path, tmp_path / "inc", options(), 60)
     assert len(calls) == 1 + 2 * colmap_engine.INIT_RELAXATIONS
     assert best.num_reg_images() == 20
+
+
+def test_calibration_priors_write_the_model_cameras_into_the_database(tmp_path):
+    pycolmap = colmap_engine.pycolmap
+    db_path = tmp_path / "database.db"
+    guess = pycolmap.Camera(model="SIMPLE_RADIAL", width=720, height=416, params=[864, 360, 208, 0])
+    db = pycolmap.Database.open(db_path)
+    cam_id = db.write_camera(guess)
+    db.close()
+    fitted = pycolmap.Camera(
+        model="SIMPLE_RADIAL", width=720, height=416, params=[684.0, 369.3, 246.3, 0.008]
+    )
+    colmap_engine._calibration_priors(db_path, SimpleNamespace(cameras={cam_id: fitted}))
+    db = pycolmap.Database.open(db_path)
+    back = db.read_camera(cam_id)
+    db.close()
+    assert back.has_prior_focal_length
+    assert list(back.params) == pytest.approx([684.0, 369.3, 246.3, 0.008])

@@ -8,7 +8,16 @@ mapper runs first and, when it leaves images unregistered, the global mapper run
 on the same matches and the model with more registered images (then the lower
 reprojection error) is kept: incremental mapping can stall on weakly textured
 rings (13 of the 16 Middlebury temple views here) where the global rotation and
-position averaging keeps every connected view.
+position averaging keeps every connected view. The global mapper starts from
+the focal length prior of each camera (GLOMAP [2]_ warns that it "depends on
+reasonably good focal length priors"); self-calibrating, the database holds only
+COLMAP's guess from the image size, so the cameras that the incremental model
+calibrated are written back as priors first. On a handheld walk here (143
+keyframes, 72 registered incrementally at f = 684 px) the global mapper failed
+without them (two seeds on one set of matches; another run of the same command
+kept all 143 images at f = 1795 px with radial k = 1.9, a degenerate
+calibration) and registered all 143 with them (the same two seeds), at
+f = 683-690 px and within 2 deg of the incremental model's relative rotations.
 
 Initial pair on video. COLMAP's incremental mapper starts from a pair with at
 least 100 verified inliers and a 16 deg median triangulation angle, defaults made
@@ -163,6 +172,24 @@ def _best(recs: dict) -> object | None:
     if not recs:
         return None
     return max(recs.values(), key=lambda r: (r.num_reg_images(), r.num_points3D()))
+
+
+def _calibration_priors(db_path: Path, rec: object) -> None:
+    """Write the cameras that `rec` calibrated into the database as focal priors.
+
+    The global mapper reads each camera's ``has_prior_focal_length`` and starts from
+    its parameters (module notes); cameras of `rec` replace those of the database
+    with the same id.
+    """
+    db = pycolmap.Database.open(db_path)
+    try:
+        for cam_id, cam in rec.cameras.items():  # type: ignore[attr-defined]
+            old = db.read_camera(cam_id)
+            old.params = cam.params
+            old.has_prior_focal_length = True
+            db.update_camera(old)
+    finally:
+        db.close()
 
 
 #: Initialisation relaxations of COLMAP's incremental pipeline (kNumInitRelaxations).
@@ -389,6 +416,8 @@ def reconstruct_colmap(
     if mapper == "global" or (
         mapper == "auto" and (inc is None or inc.num_reg_images() < len(names))
     ):
+        if inc is not None and not fixed:
+            _calibration_priors(db, inc)
         gopts = pycolmap.GlobalPipelineOptions()
         gopts.min_model_size = int(min_model_size)
         gopts.random_seed = int(seed)
