@@ -60,6 +60,25 @@ def test_a_static_patch_with_spurious_flow_is_background(static_camera):
     assert res.num_layers == 2
 
 
+def test_a_static_textured_patch_with_spurious_flow_is_never_moving(static_camera):
+    # issue 12 (a wall blob labelled moving on cup.mp4): the flow says a textured patch of
+    # the static background moves; the images say it does not, in every frame
+    seq = static_camera
+    flows = seq.flows.copy()
+    patch = (slice(4, 28), slice(58, 92))  # textured background, away from the disc
+    flows[:, patch[0], patch[1]] = (1.2, -0.8)
+    # the photometric test on the patch labelled moving: static in every frame
+    motion = np.concatenate([flows, -flows[-1:]], axis=0)
+    labels = (seq.masks == 1).astype(np.int32)
+    labels[:, patch[0], patch[1]] = 2
+    static = static_regions(seq.frames, labels, motion)
+    assert static[:, patch[0], patch[1]].all() and not static[labels == 1].any()
+    res = segment_video(seq.frames, flows=flows)
+    for t in range(T):
+        assert (res.labels[t, patch[0], patch[1]] == 0).mean() > 0.98
+    assert (res.labels[seq.masks == 1] > 0).mean() > 0.9
+
+
 def test_static_regions_keeps_moving_and_drops_static(static_camera):
     frames, flows, patch = _with_leaked_flow(static_camera)
     motion = np.concatenate([flows, -flows[-1:]], axis=0)

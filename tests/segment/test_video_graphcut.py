@@ -69,7 +69,7 @@ def test_an_object_keeps_its_layer_through_a_frame_where_it_slows_down():
         bump = 1.5 * np.exp(-((ys - cy) ** 2 + (xs - cx) ** 2) / (2 * 5.0**2))
         flow[t, ..., 0] += bump
         flow[t, ..., 1] -= bump
-        x0 = int(round(x))
+        x0 = round(x)
         truth[t, 24:36, x0 : x0 + 12] = True
         flow[t][truth[t]] = (speed[t], 0.0)
         x += speed[t]

@@ -42,7 +42,6 @@ from motion4d.segment.motion_layers import (
     fit_homography_flow,
     motion_layers,
     motion_residuals,
-    predicted_flow,
 )
 
 __all__ = [
@@ -152,10 +151,18 @@ def graphcut_labels(
         first_band, done = None, 0
     seg = resize_images(cseg, (h, w), nearest=True)
     sub = resize_images(csub, (h, w), nearest=True)
+    weights: list = [None] * len(frames)  # the Potts weights of each frame, for every pass
     for it in range(num_iter):
         prev = seg
         seg, sub = grabcut_pass(
-            frames, motion, flows, seg, sub, band=band if it > 0 else first_band, **passes
+            frames,
+            motion,
+            flows,
+            seg,
+            sub,
+            band=band if it > 0 else first_band,
+            weights=weights,
+            **passes,
         )
         if done + it > 0 and (seg != prev).mean() < tol:
             break  # converged: GrabCut iterates until the labels settle
@@ -179,12 +186,15 @@ def grabcut_pass(
     min_sigma: float,
     max_cost: float,
     max_cycles: int,
+    weights: list | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One GrabCut iteration of `graphcut_labels` over the video: groups and layers.
 
     The colour GMMs are fitted to `seg`; every frame is then relabelled by
     alpha-expansion (only within `band` pixels of the boundaries of `seg` when
     `band` is given), and each pixel moves to the best layer of its new group.
+    `weights`, a list with one entry per frame, caches each frame's Potts weights
+    (`grabcut_weights`) across passes: None entries are computed and stored.
     """
     from motion4d.segment.graphcut import (
         alpha_expansion,
@@ -195,10 +205,14 @@ def grabcut_pass(
 
     k = num_groups
     homography = group == 0
+    if weights is None:
+        weights = [None] * len(frames)
     color = gmm_color_cost(frames, seg, k, rng=rng) if color_weight > 0 else None
     out = np.empty_like(seg)
     sub = sub.copy()
     for t in range(len(frames)):
+        if weights[t] is None:
+            weights[t] = grabcut_weights(frames[t])
         layer_cost = layer_motion_cost(
             motion[t], sub[t], homography, min_sigma=min_sigma, max_cost=max_cost
         )
@@ -209,15 +223,21 @@ def grabcut_pass(
             prop = temporal.propagate_labels(out[t - 1], flows[t - 1])
             cost = cost + temporal_weight * temporal_data_cost(prop, k)
         init = np.where(seg[t] >= 0, seg[t], np.argmin(cost, axis=0))
+        free = None if band is None else near_boundaries(init, band)
+        # the groups this frame can take: those it holds and those some free pixel prefers
+        # (expanding a group absent from the frame and nowhere the cheapest could only trade
+        # data cost for fewer boundaries of the others: not worth a max-flow per frame)
+        best = np.argmin(cost, axis=0)
+        used = np.union1d(init, best if free is None else best[free])
         res = alpha_expansion(
-            cost,
-            grabcut_weights(frames[t]),
+            cost[used],
+            weights[t],
             smoothness=smoothness,
-            labels=init,
+            labels=np.searchsorted(used, init),
             max_cycles=max_cycles,
-            free=None if band is None else near_boundaries(init, band),
+            free=free,
         )
-        out[t] = res.labels
+        out[t] = used[res.labels]
         # each pixel moves to the cheapest layer of its new group
         masked = np.where(group[:, None, None] == out[t][None], layer_cost, np.inf)
         sub[t] = np.argmin(masked, axis=0)
@@ -289,12 +309,12 @@ def link_clusters(
     Clusters and layers of `reference` (the previous frame's layers carried along the
     flow) are paired one to one, greedily by decreasing overlap (the matching of
     overlap-based trackers), where the overlap is at least `min_overlap` of the cluster
-    or of the layer (the cluster continues the layer, or the layer lives on in it). An unpaired cluster is
-    paired the same way with the `dormant` layers (ids absent from `reference`, with the
-    mask where each was last seen), and takes a new id `next_id`, `next_id + 1`, ...
-    otherwise. One to one, a layer's id cannot spread to the clusters around it: the
-    pieces of a layer that k-means split get new ids, which `merge_similar_layers` joins
-    again by their motions.
+    or of the layer (the cluster continues the layer, or the layer lives on in it). An
+    unpaired cluster is paired the same way with the `dormant` layers (ids absent from
+    `reference`, with the mask where each was last seen), and takes a new id `next_id`,
+    `next_id + 1`, ... otherwise. One to one, a layer's id cannot spread to the clusters
+    around it: the pieces of a layer that k-means split get new ids, which
+    `merge_similar_layers` joins again by their motions.
 
     Returns
     -------
@@ -320,7 +340,8 @@ def link_clusters(
         # greedy by decreasing overlap: a layer continues in the cluster that holds most
         # of it (the largest piece of a wall that k-means split keeps the wall's id)
         taken: set[int] = set()
-        for r, c in zip(*np.unravel_index(np.argsort(-overlap, axis=None), overlap.shape)):
+        order = np.unravel_index(np.argsort(-overlap, axis=None), overlap.shape)
+        for r, c in zip(*order, strict=True):
             if ok[r, c] and overlap[r, c] > 0 and free[r] not in lut and c not in taken:
                 lut[free[r]] = ids[c]
                 taken.add(c)
@@ -352,7 +373,7 @@ def merge_similar_layers(
     repeats (only the merged layer's fits are redone) until no pair passes, so
     over-clustering the flow splits nothing that moves as one.
     """
-    nt, h, w = motion.shape[:3]
+    nt = motion.shape[0]
     out = layers.copy()
     fits: dict[tuple[int, int], tuple[np.ndarray, float] | None] = {}
 
@@ -371,7 +392,8 @@ def merge_similar_layers(
         both = np.flatnonzero(present[i] & present[j])
         if not len(both):
             return np.inf
-        pick = both[np.unique(np.linspace(0, len(both) - 1, min(len(both), num_frames)).round().astype(int))]
+        spread = np.linspace(0, len(both) - 1, min(len(both), num_frames)).round()
+        pick = both[np.unique(spread.astype(int))]
         dists, noise = [], []
         for t in pick:
             fi, fj = fit(i, t), fit(j, t)
@@ -457,10 +479,9 @@ def layer_motion_cost(
     h, w = labels.shape
     num_labels = len(homography)
     out = np.full((num_labels, h, w), max_cost, np.float64)
-    for k in range(num_labels):
+    sizes = np.bincount(labels[labels >= 0].ravel(), minlength=num_labels)
+    for k in np.flatnonzero(sizes[:num_labels] >= 50):
         mask = labels == k
-        if mask.sum() < 50:
-            continue
         fit = fit_homography_flow if homography[k] else fit_affine_flow
         model = fit(flow, mask)
         if model is None:
