@@ -153,7 +153,6 @@ def graphcut_labels(
         first_band, done = None, 0
     seg = resize_images(cseg, (h, w), nearest=True)
     sub = resize_images(csub, (h, w), nearest=True)
-    weights: list = [None] * len(frames)  # the Potts weights of each frame, for every pass
     for it in range(num_iter):
         prev = seg
         seg, sub = grabcut_pass(
@@ -163,7 +162,6 @@ def graphcut_labels(
             seg,
             sub,
             band=band if it > 0 else first_band,
-            weights=weights,
             **passes,
         )
         if done + it > 0 and (seg != prev).mean() < tol:
@@ -188,15 +186,12 @@ def grabcut_pass(
     min_sigma: float,
     max_cost: float,
     max_cycles: int,
-    weights: list | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One GrabCut iteration of `graphcut_labels` over the video: groups and layers.
 
     The colour GMMs are fitted to `seg`; every frame is then relabelled by
     alpha-expansion (only within `band` pixels of the boundaries of `seg` when
     `band` is given), and each pixel moves to the best layer of its new group.
-    `weights`, a list with one entry per frame, caches each frame's Potts weights
-    (`grabcut_weights`) across passes: None entries are computed and stored.
     """
     from motion4d.segment.graphcut import (
         alpha_expansion,
@@ -207,14 +202,10 @@ def grabcut_pass(
 
     k = num_groups
     homography = group == 0
-    if weights is None:
-        weights = [None] * len(frames)
     color = gmm_color_cost(frames, seg, k, rng=rng) if color_weight > 0 else None
     out = np.empty_like(seg)
     sub = sub.copy()
     for t in range(len(frames)):
-        if weights[t] is None:
-            weights[t] = grabcut_weights(frames[t])
         layer_cost = layer_motion_cost(
             motion[t], sub[t], homography, min_sigma=min_sigma, max_cost=max_cost
         )
@@ -233,7 +224,7 @@ def grabcut_pass(
         used = np.union1d(init, best if free is None else best[free])
         res = alpha_expansion(
             cost[used],
-            weights[t],
+            grabcut_weights(frames[t]),  # not cached: 32 bytes a pixel and frame
             smoothness=smoothness,
             labels=np.searchsorted(used, init),
             max_cycles=max_cycles,
