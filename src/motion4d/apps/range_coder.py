@@ -43,17 +43,37 @@ def new_tables(num_contexts: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True)
-def _rescale(freq, total, ctx):
-    t = 0
-    for s in range(freq.shape[1]):
-        freq[ctx, s] = (freq[ctx, s] + 1) // 2
-        t += freq[ctx, s]
-    total[ctx] = t
+def _adapt(freq, total, ctx, sym):
+    """Count a coded symbol in its context's table; halve the counts past 2^16."""
+    freq[ctx, sym] += _INCREMENT
+    total[ctx] += _INCREMENT
+    if total[ctx] > _MAX_TOTAL:
+        t = 0
+        for s in range(freq.shape[1]):
+            freq[ctx, s] = (freq[ctx, s] + 1) // 2
+            t += freq[ctx, s]
+        total[ctx] = t
+
+
+@njit(cache=True)
+def _renormalise(low, rng):
+    """Subbotin's carry-less test: (shift a byte out?, the range to shift).
+
+    A byte leaves when the top bytes of ``low`` and ``low + rng`` agree, or, when the
+    range has fallen below 2^16 without that, after shrinking the range so that
+    ``low + rng`` ends at the next multiple of 2^16 (the carry-less trick).
+    """
+    top, bot, mask = np.uint64(1 << 24), np.uint64(1 << 16), np.uint64(0xFFFFFFFF)
+    if (low ^ ((low + rng) & mask)) < top:
+        return True, rng
+    if rng < bot:
+        return True, (np.uint64(0) - low) & (bot - np.uint64(1))
+    return False, rng
 
 
 @njit(cache=True)
 def _encode_kernel(values, contexts, freq, total):
-    top, bot, mask = np.uint64(1 << 24), np.uint64(1 << 16), np.uint64(0xFFFFFFFF)
+    mask = np.uint64(0xFFFFFFFF)
     out = np.empty(4 * len(values) + 16, np.uint8)
     n = 0
     low = np.uint64(0)
@@ -78,20 +98,14 @@ def _encode_kernel(values, contexts, freq, total):
             low = (low + np.uint64(c) * rng) & mask
             rng = rng * np.uint64(f)
             while True:
-                if (low ^ ((low + rng) & mask)) < top:
-                    pass
-                elif rng < bot:
-                    rng = (np.uint64(0) - low) & (bot - np.uint64(1))
-                else:
+                shift, rng = _renormalise(low, rng)
+                if not shift:
                     break
                 out[n] = np.uint8(low >> np.uint64(24))
                 n += 1
                 low = (low << np.uint64(8)) & mask
                 rng = (rng << np.uint64(8)) & mask
-        freq[ctx, sym] += _INCREMENT
-        total[ctx] += _INCREMENT
-        if total[ctx] > _MAX_TOTAL:
-            _rescale(freq, total, ctx)
+        _adapt(freq, total, ctx, sym)
     for _ in range(4):
         out[n] = np.uint8(low >> np.uint64(24))
         n += 1
@@ -101,7 +115,7 @@ def _encode_kernel(values, contexts, freq, total):
 
 @njit(cache=True)
 def _decode_kernel(data, contexts, freq, total):
-    top, bot, mask = np.uint64(1 << 24), np.uint64(1 << 16), np.uint64(0xFFFFFFFF)
+    mask = np.uint64(0xFFFFFFFF)
     values = np.empty(len(contexts), np.int64)
     pos = 0
     code = np.uint64(0)
@@ -139,11 +153,8 @@ def _decode_kernel(data, contexts, freq, total):
             low = (low + np.uint64(c) * rng) & mask
             rng = rng * np.uint64(f)
             while True:
-                if (low ^ ((low + rng) & mask)) < top:
-                    pass
-                elif rng < bot:
-                    rng = (np.uint64(0) - low) & (bot - np.uint64(1))
-                else:
+                shift, rng = _renormalise(low, rng)
+                if not shift:
                     break
                 b = data[pos] if pos < len(data) else 0
                 pos += 1
@@ -152,10 +163,7 @@ def _decode_kernel(data, contexts, freq, total):
                 rng = (rng << np.uint64(8)) & mask
             step += 1
         values[i] = sym if sym < ESCAPE else ESCAPE + rest
-        freq[ctx, sym] += _INCREMENT
-        total[ctx] += _INCREMENT
-        if total[ctx] > _MAX_TOTAL:
-            _rescale(freq, total, ctx)
+        _adapt(freq, total, ctx, sym)
     return values, pos
 
 
