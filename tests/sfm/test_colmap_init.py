@@ -1,7 +1,8 @@
-"""The initial-pair relaxation of `motion4d.sfm.colmap` (COLMAP's rule, extended)."""
+"""The initial-pair relaxation and the model choice of `motion4d.sfm.colmap`."""
 
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 pytest.importorskip("pycolmap")
@@ -89,3 +90,31 @@ def test_calibration_priors_write_the_model_cameras_into_the_database(tmp_path):
     db.close()
     assert back.has_prior_focal_length
     assert list(back.params) == pytest.approx([684.0, 369.3, 246.3, 0.008])
+
+
+def _result(num_images: int, num_points: int, rmse: float):
+    from motion4d.sfm._common import SfMResult
+    from motion4d.types import Camera
+
+    cam = Camera(np.eye(3), np.eye(3), np.zeros(3), 64, 48)
+    names = tuple(f"{i}.png" for i in range(num_images))
+    return SfMResult(
+        {n: cam for n in names}, np.zeros((num_points, 3)), None, names, rmse, "colmap-x"
+    )
+
+
+def test_a_model_with_too_few_points_loses_to_one_that_holds_its_poses():
+    # a 36-frame handheld clip once gave 5 images and 1 point from one initial pair
+    few, enough = _result(5, 1, 0.1), _result(5, colmap_engine.MIN_MODEL_POINTS, 0.5)
+    assert colmap_engine._choose({"a": few, "b": enough}) is enough
+    # even against a model that registers more images
+    assert colmap_engine._choose({"a": _result(8, 3, 0.2), "b": enough}) is enough
+    # among sound models the most registered wins, then the lower RMSE
+    more = _result(6, 40, 0.9)
+    assert colmap_engine._choose({"a": enough, "b": more}) is more
+    assert colmap_engine._choose({"a": enough, "b": _result(5, 80, 0.3)}).reprojection_rmse == 0.3
+
+
+def test_a_degenerate_model_alone_is_not_a_success():
+    res = colmap_engine._choose({"a": _result(5, 1, 0.1)})
+    assert not res and "degenerate reconstruction: 1 3D points for 5 images" in res.message

@@ -47,6 +47,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -172,6 +173,36 @@ def _best(recs: dict) -> object | None:
     if not recs:
         return None
     return max(recs.values(), key=lambda r: (r.num_reg_images(), r.num_points3D()))
+
+
+#: A model with fewer 3D points than COLMAP's ``abs_pose_min_num_inliers`` (its default)
+#: could not register a single image from them: its poses are not constrained (seen on a
+#: 36-frame handheld clip, where one initial pair left 5 registered images and 1 point).
+MIN_MODEL_POINTS = 30
+
+
+def _degenerate(num_points: int) -> bool:
+    """Whether a model's points are too few to hold its poses (`MIN_MODEL_POINTS`)."""
+    return num_points < MIN_MODEL_POINTS
+
+
+def _choose(results: dict[str, SfMResult]) -> SfMResult:
+    """The result to return: not degenerate first, then most registered, then lowest RMSE.
+
+    A degenerate choice (every result is) carries a message, so it is not a success.
+    """
+    res = max(
+        results.values(),
+        key=lambda r: (not _degenerate(len(r.points)), r.num_registered, -r.reprojection_rmse),
+    )
+    if res.num_registered >= 2 and _degenerate(len(res.points)):
+        res = replace(
+            res,
+            message=f"degenerate reconstruction: {len(res.points)} 3D points for "
+            f"{res.num_registered} images (fewer than {MIN_MODEL_POINTS}, too few to "
+            "hold the poses)",
+        )
+    return res
 
 
 def _calibration_priors(db_path: Path, rec: object) -> None:
@@ -413,10 +444,9 @@ def reconstruct_colmap(
         if best is not None:
             recs["colmap-incremental"] = best
     inc = recs.get("colmap-incremental")
-    if mapper == "global" or (
-        mapper == "auto" and (inc is None or inc.num_reg_images() < len(names))
-    ):
-        if inc is not None and not fixed:
+    weak = inc is None or _degenerate(inc.num_points3D())
+    if mapper == "global" or (mapper == "auto" and (weak or inc.num_reg_images() < len(names))):
+        if not weak and not fixed:
             _calibration_priors(db, inc)
         gopts = pycolmap.GlobalPipelineOptions()
         gopts.min_model_size = int(min_model_size)
@@ -452,10 +482,7 @@ def reconstruct_colmap(
         )
         for name, rec in recs.items()
     }
-    best_name = max(
-        results, key=lambda n: (results[n].num_registered, -results[n].reprojection_rmse)
-    )
-    res = results[best_name]
+    res = _choose(results)
     if res.num_registered < 2:
         return SfMResult(
             res.cameras,
