@@ -589,6 +589,32 @@ def grabcut_weights(image: np.ndarray) -> PairwiseWeights:
 _GMM_BINS = 32
 
 
+def _sample_layer_pixels(
+    labels: np.ndarray, k: int, counts: np.ndarray, size: int, gen: np.random.Generator
+) -> np.ndarray:
+    """``gen.choice(pixels, size, replace=False)`` of the flat indices of layer `k`.
+
+    `pixels` are the flat indices of the pixels labelled `k` in frame order, `counts`
+    their number in each frame. The draw is made on their ranks and mapped to indices
+    a frame at a time, so the video's list of indices (4-8 bytes a pixel) is never built;
+    the sample is the same as that of the list.
+    """
+    ranks = gen.choice(int(counts.sum()), size, replace=False)
+    order = np.argsort(ranks, kind="stable")
+    sorted_ranks = ranks[order]
+    starts = np.concatenate([[0], np.cumsum(counts)])
+    out = np.empty(size, np.int64)
+    npix = labels[0].size
+    lo = 0
+    for t in range(len(labels)):
+        hi = int(np.searchsorted(sorted_ranks, starts[t + 1]))
+        if hi > lo:
+            where = np.flatnonzero(labels[t] == k)
+            out[order[lo:hi]] = where[sorted_ranks[lo:hi] - starts[t]] + t * npix
+        lo = hi
+    return out
+
+
 def gmm_color_cost(
     frames: np.ndarray,
     labels: np.ndarray,
@@ -647,17 +673,12 @@ def gmm_color_cost(
     grid = np.stack(np.meshgrid(*[np.arange(b)] * 3, indexing="ij"), -1).reshape(-1, 3)
     centres = (grid + 0.5) / b
     flat = np.asarray(frames).reshape(-1, 3)
-    npix = lab[0].size
-    index = np.int32 if lab.size < 2**31 else np.int64
     nll = np.zeros((num_labels, b**3))
     for k in range(num_labels):
-        # the flat indices of the layer's pixels, a frame at a time (no whole-video mask)
-        idx = np.concatenate(
-            [np.flatnonzero(lab[t] == k).astype(index) + index(t * npix) for t in range(len(lab))]
-        )
-        if len(idx) < 10 * num_components:
+        counts = np.array([np.count_nonzero(f == k) for f in lab])
+        if counts.sum() < 10 * num_components:
             continue
-        idx = gen.choice(idx, min(len(idx), max_samples), replace=False)
+        idx = _sample_layer_pixels(lab, k, counts, min(int(counts.sum()), max_samples), gen)
         gmm = GaussianMixture(
             num_components,
             covariance_type="full",

@@ -12,7 +12,28 @@ import numpy as np
 
 from motion4d.segment.motion_layers import fit_homography_flow, motion_residuals
 
-__all__ = ["background_label", "border_band", "name_layers", "select_objects"]
+__all__ = ["background_label", "border_band", "layer_counts", "name_layers", "select_objects"]
+
+
+def layer_counts(labels: np.ndarray) -> np.ndarray:
+    """Pixels of every layer id in every frame, counted a frame at a time.
+
+    Parameters
+    ----------
+    labels : ndarray of shape (H, W) or (T, H, W), int
+        Layer ids, negative = unlabelled.
+
+    Returns
+    -------
+    ndarray of shape (T, M), int64
+        ``counts[t, i]``: pixels of id ``i`` in frame ``t`` (M = largest id + 1; 0 when
+        no pixel is labelled). No temporary larger than one frame is made, so a long
+        video costs no more than its label maps.
+    """
+    lab = np.asarray(labels)
+    lab = lab.reshape(-1, *lab.shape[-2:])
+    top = max((int(f.max()) for f in lab), default=-1)
+    return np.stack([np.bincount(f[f >= 0], minlength=top + 1) for f in lab])
 
 
 def background_label(labels: np.ndarray) -> int:
@@ -32,14 +53,15 @@ def background_label(labels: np.ndarray) -> int:
     """
     lab = np.asarray(labels)
     lab = lab.reshape(-1, *lab.shape[-2:])
-    ids = np.unique(lab[lab >= 0])
+    total = layer_counts(lab).sum(axis=0)
+    ids = np.flatnonzero(total)
     if len(ids) == 0:
         return -1
     border = np.concatenate(
         [lab[:, 0, :], lab[:, -1, :], lab[:, 1:-1, 0], lab[:, 1:-1, -1]], axis=1
     ).ravel()
-    border_count = np.array([np.count_nonzero(border == i) for i in ids])
-    area = np.array([np.count_nonzero(lab == i) for i in ids])
+    border_count = np.bincount(border[border >= 0], minlength=len(total))[ids]
+    area = total[ids]
     return int(ids[np.argmax(border_count + area / (area.sum() + 1.0))])
 
 
@@ -55,17 +77,20 @@ def name_layers(labels: np.ndarray) -> np.ndarray:
     -------
     ndarray of shape (T, H, W), int32
     """
-    ids = np.unique(labels[labels >= 0])
+    total = layer_counts(labels).sum(axis=0)
+    ids = np.flatnonzero(total)
     if len(ids) == 0:
         return labels.astype(np.int32)
     bg = background_label(labels)
-    area = np.array([np.count_nonzero(labels == i) for i in ids])
+    area = total[ids]
     rest = [ids[i] for i in np.argsort(-area, kind="stable") if ids[i] != bg]
-    lut = {bg: 0}
-    lut.update({int(i): n + 1 for n, i in enumerate(rest)})
-    out = np.full(labels.shape, -1, np.int32)
-    for old, new in lut.items():
-        out[labels == old] = new
+    lut = np.full(len(total) + 1, -1, np.int32)  # lut[old + 1]; -1 stays unlabelled
+    lut[bg + 1] = 0
+    lut[np.asarray(rest, np.int64) + 1] = np.arange(1, len(rest) + 1)
+    out = np.empty(labels.shape, np.int32)
+    frames = out.reshape(-1, *labels.shape[-2:])  # a view: filled a frame at a time
+    for t, frame in enumerate(labels.reshape(frames.shape)):
+        frames[t] = lut[np.maximum(frame, -1) + 1]
     return out
 
 

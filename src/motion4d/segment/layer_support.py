@@ -34,6 +34,7 @@ import numpy as np
 from scipy import ndimage
 
 from motion4d._validate import check_positive
+from motion4d.segment.layer_naming import layer_counts
 from motion4d.segment.motion_layers import predicted_flow
 
 __all__ = ["background_motion", "prune_layers", "static_regions"]
@@ -192,10 +193,11 @@ def prune_layers(labels: np.ndarray, *, min_frames: int = 3, min_area: float = 0
     if not 0.0 <= min_area < 1.0:
         raise ValueError(f"min_area must be in [0, 1); got {min_area}")
     nt = len(lab)
-    ids = np.unique(lab[lab >= 0])
+    counts = layer_counts(lab)
+    ids = np.flatnonzero(counts.sum(axis=0))
     if len(ids) == 0:
         return lab.copy()
-    area = np.stack([(lab == i).mean(axis=(1, 2)) for i in ids], axis=1)  # (T, K)
+    area = counts[:, ids] / float(lab.shape[1] * lab.shape[2])  # (T, K) fractions
     present = area >= min_area
     alive = present.sum(axis=0) >= min(int(min_frames), nt)
     out = lab.copy()

@@ -355,10 +355,13 @@ def segment_video(
     if num_layers is not None:
         raw = select_objects(raw, motion, num_layers)
     labels = name_layers(raw)
+    del raw  # video-long arrays are released as soon as they are used up
     if static_test and (flows is not None or spec.meta["needs_flow"]):
         # the test needs the background's motion: a method without dense flow has none
         labels[static_regions(work, labels, motion, rng=gen)] = 0
-    labels = name_layers(prune_layers(labels, min_frames=min_frames))
+    del work
+    labels = prune_layers(labels, min_frames=min_frames)
+    labels = name_layers(labels)
     if full_resolution:
         labels = resize_images(labels, (h, w), nearest=True)
     labels = labels.astype(np.int32)
