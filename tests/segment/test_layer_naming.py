@@ -5,6 +5,7 @@ import numpy as np
 from motion4d.segment.layer_naming import (
     background_label,
     border_band,
+    layer_counts,
     name_layers,
     select_objects,
 )
@@ -51,3 +52,15 @@ def test_select_objects_keeps_the_independent_mover():
     kept = select_objects(labels, flow, 2)
     assert set(np.unique(kept)) == {0, 1}
     assert (kept[:, 10:20, 10:20] == 1).all() and (kept[:, 25:32, 30:40] == 0).all()
+
+
+def test_layer_counts_per_frame_and_id():
+    labels = np.full((2, 3, 4), -1, np.int16)
+    labels[0, :, :2] = 0
+    labels[0, 0, 3] = 4
+    labels[1] = 2
+    counts = layer_counts(labels)
+    assert counts.shape == (2, 5)
+    np.testing.assert_array_equal(counts, [[6, 0, 0, 0, 1], [0, 0, 12, 0, 0]])
+    np.testing.assert_array_equal(layer_counts(labels[1]), [[0, 0, 12]])
+    assert layer_counts(np.full((2, 3, 3), -1)).shape == (2, 0)
