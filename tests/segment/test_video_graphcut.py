@@ -150,11 +150,11 @@ def test_grabcut_pass_on_a_frame_without_boundaries():
     seg = (seq.masks > 0).astype(np.int32)
     seg[1] = 0  # no boundary in frame 1: nothing to relabel there
     sub = seg.copy()
-    out, out_sub = grabcut_pass(
+    out, out_sub, changed = grabcut_pass(
         frames,
         motion,
         seq.flows,
-        seg,
+        seg.copy(),  # relabelled in place
         sub,
         group=np.array([0, 1]),
         num_groups=2,
@@ -169,7 +169,8 @@ def test_grabcut_pass_on_a_frame_without_boundaries():
     )
     np.testing.assert_array_equal(out[1], 0)
     # far from the boundaries nothing moves; the other frames keep most of their labels
-    assert (out[0] == seg[0]).mean() > 0.9 and out_sub.shape == sub.shape
+    assert (out[0] == seg[0]).mean() > 0.9 and out_sub is sub
+    assert changed == pytest.approx((out != seg).mean())
 
 
 def test_graphcut_labels_on_ground_truth_flow():

@@ -138,7 +138,7 @@ def graphcut_labels(
     if num_iter > 0 and stride > 1 and band is not None:
         # multilevel banded graph cuts: the first pass on the coarse grid, the
         # others at full resolution near the boundaries it found
-        cseg, csub = grabcut_pass(
+        cseg, csub, _ = grabcut_pass(
             resize_images(frames, coarse.shape[1:3]),
             coarse,
             coarse[:-1] / stride,
@@ -154,17 +154,10 @@ def graphcut_labels(
     seg = resize_images(cseg, (h, w), nearest=True)
     sub = resize_images(csub, (h, w), nearest=True)
     for it in range(num_iter):
-        prev = seg
-        seg, sub = grabcut_pass(
-            frames,
-            motion,
-            flows,
-            seg,
-            sub,
-            band=band if it > 0 else first_band,
-            **passes,
+        seg, sub, changed = grabcut_pass(
+            frames, motion, flows, seg, sub, band=band if it > 0 else first_band, **passes
         )
-        if done + it > 0 and (seg != prev).mean() < tol:
+        if done + it > 0 and changed < tol:
             break  # converged: GrabCut iterates until the labels settle
     return seg
 
@@ -186,12 +179,14 @@ def grabcut_pass(
     min_sigma: float,
     max_cost: float,
     max_cycles: int,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, float]:
     """One GrabCut iteration of `graphcut_labels` over the video: groups and layers.
 
     The colour GMMs are fitted to `seg`; every frame is then relabelled by
     alpha-expansion (only within `band` pixels of the boundaries of `seg` when
     `band` is given), and each pixel moves to the best layer of its new group.
+    `seg` and `sub` are relabelled in place, a frame at a time (no second label video
+    is held); returns them and the fraction of the pixels whose group changed.
     """
     from motion4d.segment.graphcut import (
         alpha_expansion,
@@ -203,8 +198,7 @@ def grabcut_pass(
     k = num_groups
     homography = group == 0
     color = gmm_color_cost(frames, seg, k, rng=rng) if color_weight > 0 else None
-    out = np.empty_like(seg)
-    sub = sub.copy()
+    changed = 0
     for t in range(len(frames)):
         layer_cost = layer_motion_cost(
             motion[t], sub[t], homography, min_sigma=min_sigma, max_cost=max_cost
@@ -212,8 +206,8 @@ def grabcut_pass(
         cost = np.stack([layer_cost[group == g].min(axis=0) for g in range(k)])
         if color is not None:
             cost = cost + color_weight * color[0][:, color[1][t]]
-        if t > 0 and temporal_weight > 0:
-            prop = temporal.propagate_labels(out[t - 1], flows[t - 1])
+        if t > 0 and temporal_weight > 0:  # frame t - 1 holds its new labels already
+            prop = temporal.propagate_labels(seg[t - 1], flows[t - 1])
             cost = cost + temporal_weight * temporal_data_cost(prop, k)
         init = np.where(seg[t] >= 0, seg[t], np.argmin(cost, axis=0))
         free = None if band is None else near_boundaries(init, band)
@@ -230,11 +224,13 @@ def grabcut_pass(
             max_cycles=max_cycles,
             free=free,
         )
-        out[t] = used[res.labels]
+        new = used[res.labels]
+        changed += int(np.count_nonzero(new != seg[t]))
+        seg[t] = new
         # each pixel moves to the cheapest layer of its new group
-        masked = np.where(group[:, None, None] == out[t][None], layer_cost, np.inf)
+        masked = np.where(group[:, None, None] == new[None], layer_cost, np.inf)
         sub[t] = np.argmin(masked, axis=0)
-    return out, sub
+    return seg, sub, changed / seg.size
 
 
 def kmeans_video_layers(
