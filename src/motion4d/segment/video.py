@@ -313,10 +313,10 @@ def segment_video(
     -----
     The methods see the whole video, so memory grows with its length at the working
     size (`max_side`), never with the frames' size: the frames (float16, 6 bytes per
-    pixel), the motion (float16, 4), and in the default method the label maps of the
-    graph-cut passes (int16, 2 bytes each, four at once) and the colour codes (2), about
-    24 bytes per working pixel and frame: 5.5 MB a frame at 640x360, 1.7 GB for 300
-    frames. ``tests/segment/test_video_memory.py`` holds it below 40 bytes.
+    pixel), the motion (float16, 4), and in the default method the group and layer maps
+    that the graph-cut passes relabel in place (int16, 2 bytes each) and the colour codes
+    (2), about 16 bytes per working pixel and frame: 3.7 MB a frame at 640x360, 1.1 GB for
+    300 frames. ``tests/segment/test_video_memory.py`` holds it below 40 bytes.
     """
     start = time.perf_counter()
     spec = VIDEO_METHODS.get(method)
