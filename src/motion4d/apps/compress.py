@@ -67,6 +67,7 @@ from motion4d.apps.transform_coding import (
     inverse_dct,
     pack_integers,
     pack_levels,
+    pad_outside,
     planes_to_rgb,
     psnr,
     quantize,
@@ -89,7 +90,7 @@ __all__ = [
     "read_codec_header",
 ]
 
-CODEC_VERSION = 2
+CODEC_VERSION = 3
 _TRAJECTORY_UNIT = 16  # sprite trajectories in 1/16 pixel
 _MAGIC = b"M4DCODEC"
 _DEFAULT_GOP = {"blocks": 30, "difference": 30, "none": 1, "sprites": 16}
@@ -314,27 +315,37 @@ def _fit_group(chunk: np.ndarray, sprite: dict) -> object:
 
 
 def _sprite_side_info(model, step: float, size: tuple[int, int], tables):
-    """Encode a sprite model; returns (parts, bits, decoded predictions (T, H, W, 3) uint8)."""
+    """Encode a sprite model; returns (parts, bits, decoded predictions (T, H, W, 3) uint8).
+
+    Each sprite's texture is coded only where a composed frame shows it
+    (`canvas_visibility`); the rest of its canvas is padded (`pad_outside`) and
+    costs next to nothing.
+    """
+    from motion4d.segment.sprites import canvas_visibility
+
     num = len(model.appearances)
     canvas = model.masks.shape[1:]
     masks = model.masks >= 0.5
     masks[model.order[0]] = True
-    app = np.clip(model.appearances, 0.0, 1.0)
-    app8 = np.empty((*app.shape[:3], 3), np.uint8)
-    for layer in range(num):
-        fill = app[layer][masks[layer]].mean(axis=0) if masks[layer].any() else 0.5
-        a = np.where(masks[layer][..., None], app[layer], fill)
-        app8[layer] = (a * 255.0 + 0.5).astype(np.uint8)
-    levels, decoded = [], []
-    for layer in range(num):
-        planes = rgb_to_planes(app8[layer])
-        lv, dec = _code(planes, _flat(planes), step)
-        levels += lv
-        decoded.append(planes_to_rgb(dec, *canvas))
     meta = {"layers": num, "order": list(map(int, model.order)), "margin": int(model.margin)}
     meta["step"] = step
     meta.update({"canvas": list(map(int, canvas)), "frames": int(model.transforms.shape[1])})
     coded, transforms = _pack_trajectories(model.transforms, canvas, int(model.margin))
+    seen = masks & canvas_visibility(
+        masks.astype(np.float32), transforms, model.order, meta["margin"], size
+    )
+    app8 = (np.clip(model.appearances, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    levels, decoded = [], []
+    for layer in range(num):
+        planes = rgb_to_planes(app8[layer])
+        hp, wp = planes[0].shape
+        inside = np.zeros((hp, wp), bool)
+        inside[: canvas[0], : canvas[1]] = seen[layer]
+        chroma = inside.reshape(hp // 2, 2, wp // 2, 2).any(axis=(1, 3))
+        planes = [pad_outside(p, m) for p, m in zip(planes, (inside, chroma, chroma), strict=True)]
+        lv, dec = _code(planes, _flat(planes), step)
+        levels += lv
+        decoded.append(planes_to_rgb(dec, *canvas))
     parts = [
         json.dumps(meta).encode(),
         coded,
@@ -496,6 +507,7 @@ def compress_video(
         "num_layers": num_layers,
         "method": segment_method,
         "flow_method": flow_method,
+        "search_radius": search_radius,
     }
     stats: list[FrameStats] = []
     state: dict = {"ref": None, "count": 0, "group": [], "tables": new_tables(LEVEL_CONTEXTS)}
@@ -590,6 +602,41 @@ def _encode_frame(fh, frame, state, mode, step, gop, search_radius) -> FrameStat
     )
 
 
+def _mix_blocks(sprite_pred, motion_pred, modes):
+    """Planes that take macroblock b from `motion_pred` where ``modes[b] == 1``."""
+    out = []
+    for a, b in zip(sprite_pred, motion_pred, strict=True):
+        size = MACROBLOCK * a.shape[0] // sprite_pred[0].shape[0]
+        sel = np.repeat(np.repeat(modes == 1, size, axis=0), size, axis=1)
+        out.append(np.where(sel, b, a))
+    return out
+
+
+def _select_blocks(planes, sprite_pred, ref, search_radius):
+    """Per macroblock, the sprite prediction or block motion compensation (MPEG-4 ``mcsel``).
+
+    As MPEG-4 Visual's global motion compensation lets every macroblock choose
+    between the sprite-warped prediction and a local motion vector, each 16 x 16
+    block takes whichever of the composed sprites and `block_motion` from the
+    previous decoded frame leaves the smaller luma SSE (the sprites where there is
+    no previous frame). Returns the prediction, the record parts (modes, vectors
+    of the motion-compensated blocks) and their estimated bits.
+    """
+    nb = (planes[0].shape[0] // MACROBLOCK, planes[0].shape[1] // MACROBLOCK)
+    modes = np.zeros(nb, np.int32)
+    half = np.zeros((0, 2), np.int32)
+    pred = sprite_pred
+    if ref is not None:
+        mv = block_motion(planes[0], ref[0], search_radius=search_radius)
+        motion = _compensate_planes(ref, mv)
+        sse_sprite = _block_sse(planes[0] - sprite_pred[0], MACROBLOCK)
+        modes[_block_sse(planes[0] - motion[0], MACROBLOCK) < sse_sprite] = 1
+        half = np.round(mv[modes == 1] * 2).astype(np.int32)
+        pred = _mix_blocks(sprite_pred, motion, modes)
+    head = [pack_integers(modes), pack_integers(half)]
+    return pred, head, symbol_bits(modes) + symbol_bits(half)
+
+
 def _encode_group(fh, state, step, sprite) -> list[FrameStats]:
     chunk = np.stack(state["group"])
     state["group"] = []
@@ -599,6 +646,7 @@ def _encode_group(fh, state, step, sprite) -> list[FrameStats]:
         planes = rgb_to_planes(chunk[0])
         levels, decoded = _code(planes, _flat(planes), step)
         nbytes = _write_record(fh, b"I", [pack_levels(levels, state["tables"])])
+        state["ref"] = decoded
         energy = _energy(planes, _flat(planes), h, w)
         return [
             FrameStats(
@@ -616,10 +664,14 @@ def _encode_group(fh, state, step, sprite) -> list[FrameStats]:
     out = []
     for k, frame in enumerate(chunk):
         planes = rgb_to_planes(frame)
-        pred = rgb_to_planes(prediction[k])
+        pred, head, mode_bits = _select_blocks(
+            planes, rgb_to_planes(prediction[k]), state["ref"], sprite["search_radius"]
+        )
         levels, decoded = _code(planes, pred, step)
-        nbytes = _write_record(fh, b"R", [pack_levels(levels, state["tables"])])
-        extra_bits, extra_bytes = (side_bits, side_bytes) if k == 0 else (0.0, 0)
+        nbytes = _write_record(fh, b"R", [*head, pack_levels(levels, state["tables"])])
+        state["ref"] = decoded
+        extra_bits = mode_bits + (side_bits if k == 0 else 0.0)
+        extra_bytes = side_bytes if k == 0 else 0
         out.append(
             FrameStats(
                 start + k,
@@ -678,6 +730,19 @@ def _read_header(fh, path: str) -> dict:
         raise ValueError(f"{path!r} has a corrupt header") from None
 
 
+def _sprite_blocks(parts, sprite_pred, ref):
+    """Decoder side of `_select_blocks`."""
+    nb = (sprite_pred[0].shape[0] // MACROBLOCK, sprite_pred[0].shape[1] // MACROBLOCK)
+    modes = unpack_integers(parts[0], nb[0] * nb[1]).reshape(nb)
+    if not modes.any():
+        return sprite_pred
+    if ref is None or modes.min() < 0 or modes.max() > 1:
+        raise ValueError("bad macroblock modes")
+    mv = np.zeros((*nb, 2), np.float32)
+    mv[modes == 1] = unpack_integers(parts[1], 2 * int(modes.sum())).reshape(-1, 2) / 2.0
+    return _mix_blocks(sprite_pred, _compensate_planes(ref, mv), modes)
+
+
 def decompress_video(path: str | os.PathLike[str]) -> Iterator[np.ndarray]:
     """Decode a file of `compress_video`, yielding uint8 RGB frames one at a time.
 
@@ -714,7 +779,10 @@ def decompress_video(path: str | os.PathLike[str]) -> Iterator[np.ndarray]:
                 mv = unpack_integers(parts[0], nb[0] * nb[1] * 2).reshape(*nb, 2) / 2.0
                 pred = _compensate_planes(ref, mv.astype(np.float32))
             elif kind == b"R" and sprites is not None and k < len(sprites):
-                pred, k = rgb_to_planes(sprites[k]), k + 1
+                try:
+                    pred, k = _sprite_blocks(parts, rgb_to_planes(sprites[k]), ref), k + 1
+                except (ValueError, IndexError):
+                    raise ValueError(f"{name!r} is corrupt: bad sprite-predicted frame") from None
             else:
                 raise ValueError(f"{name!r} is corrupt: unexpected record {kind!r}")
             ref = _decode(unpack_levels(parts[-1], shapes, tables), pred, step)

@@ -21,6 +21,8 @@ References
    Communications of the ACM 34(4), 1991.
 .. [2] T. Wiegand, G. J. Sullivan, G. Bjontegaard, A. Luthra, "Overview of the
    H.264/AVC video coding standard", IEEE TCSVT 13(7), 2003.
+.. [3] A. Kaup, "Object-based texture coding of moving video in MPEG-4", IEEE TCSVT
+   9(1), 1999.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ __all__ = [
     "inverse_dct",
     "pack_integers",
     "pack_levels",
+    "pad_outside",
     "padded_size",
     "planes_to_rgb",
     "psnr",
@@ -102,6 +105,41 @@ def planes_to_rgb(planes: list[np.ndarray], height: int, width: int) -> np.ndarr
     ycc = np.stack([y, cb - 128.0, cr - 128.0], axis=-1)
     rgb = ycc[:height, :width] @ _YCC_TO_RGB.T.astype(np.float32)
     return np.clip(rgb + 0.5, 0, 255).astype(np.uint8)
+
+
+def pad_outside(plane: np.ndarray, inside: np.ndarray, *, fill: float = 128.0) -> np.ndarray:
+    """Pad the pixels of an arbitrarily shaped region for cheap 8 x 8 DCT coding.
+
+    Low-pass extrapolation padding of MPEG-4 Visual's shape-adaptive texture
+    coding (ISO/IEC 14496-2, 7.6.1; Kaup [3]_): in every 8 x 8 block that holds
+    pixels of the region, the others take the mean of those, then four passes
+    replace each of them by the average of its four neighbours in the block
+    (edge-replicated), so the block carries no step at the region's edge. Blocks
+    outside the region become `fill` (the coder's flat prediction: all-zero levels).
+
+    Parameters
+    ----------
+    plane : ndarray of shape (H, W), sides multiples of 8
+    inside : ndarray of shape (H, W), bool
+        The region the decoder will show.
+    fill : float, default 128
+
+    Returns
+    -------
+    ndarray of shape (H, W), float32
+    """
+    h, w = plane.shape
+    b = plane.reshape(h // 8, 8, w // 8, 8).transpose(0, 2, 1, 3).astype(np.float32)
+    m = inside.reshape(h // 8, 8, w // 8, 8).transpose(0, 2, 1, 3)
+    count = m.sum(axis=(2, 3))
+    mean = np.where(count > 0, (b * m).sum(axis=(2, 3)) / np.maximum(count, 1), fill)
+    out = np.where(m, b, mean[..., None, None]).astype(np.float32)
+    for _ in range(4):
+        e = np.pad(out, ((0, 0), (0, 0), (1, 1), (1, 1)), mode="edge")
+        avg = 0.25 * (e[..., :-2, 1:-1] + e[..., 2:, 1:-1] + e[..., 1:-1, :-2] + e[..., 1:-1, 2:])
+        out = np.where(m, out, avg)
+    out[count == 0] = fill
+    return out.transpose(0, 2, 1, 3).reshape(h, w)
 
 
 def forward_dct(plane: np.ndarray) -> np.ndarray:

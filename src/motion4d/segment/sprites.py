@@ -40,7 +40,7 @@ import numpy as np
 from motion4d._validate import check_image
 from motion4d.segment.motion_layers import fit_affine_flow
 
-__all__ = ["SpriteModel", "compose_sprites", "fit_sprites", "layer_transforms"]
+__all__ = ["SpriteModel", "canvas_visibility", "compose_sprites", "fit_sprites", "layer_transforms"]
 
 
 @dataclass(frozen=True)
@@ -186,6 +186,45 @@ def compose_sprites(
             app = _warp_to_frame(appearances[layer], transforms[layer, t], margin, size)
             frames[t] += vis[layer, t][..., None] * app
     return frames, vis
+
+
+def canvas_visibility(
+    masks: np.ndarray,
+    transforms: np.ndarray,
+    order: tuple,
+    margin: int,
+    size: tuple[int, int],
+) -> np.ndarray:
+    """Canvas pixels of each layer that some composed frame shows.
+
+    The region of a sprite that a coder must transmit (MPEG-4 Visual codes the
+    sprite's texture only where its shape says it is seen): the visibility
+    v_{l,t} of `compose_sprites` mapped back onto layer l's canvas, in any frame.
+
+    Parameters
+    ----------
+    masks, transforms, order, margin
+        See `SpriteModel`.
+    size : (int, int)
+        Frame (H, W).
+
+    Returns
+    -------
+    ndarray of shape (L, Hc, Wc), bool
+    """
+    num, nt = transforms.shape[:2]
+    csize = masks.shape[1:]
+    app = np.zeros((num, *csize, 3), np.float32)
+    _, vis = compose_sprites(app, masks, transforms, order, margin, size)
+    out = np.zeros((num, *csize), bool)
+    for layer in range(num):
+        seen = np.zeros(csize, np.float32)
+        for t in range(nt):
+            seen = np.maximum(
+                seen, _warp_to_canvas(vis[layer, t], transforms[layer, t], margin, csize)
+            )
+        out[layer] = seen > 1e-3
+    return out
 
 
 def _rmse(frames: np.ndarray, video: np.ndarray) -> float:
