@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motion4d.apps import block_motion, compress_video, decompress_video
+from motion4d.apps import block_motion, compress_video, decompress_video, stream_breakdown
 from motion4d.apps.transform_coding import rgb_to_planes
 from motion4d.io import VideoReader
 from motion4d.synth import make_layered_sequence
@@ -123,17 +123,36 @@ def compare_mvs(frames, search_radius):
     return (float(np.median(d)), float(np.mean(d <= 1.0)), len(d)) if len(d) else (np.nan,) * 3
 
 
-def run_clip(name, frames, modes, args, preset, tmp):
+SPRITE_PARTS = ("sprite_textures", "sprite_masks", "sprite_transforms", "sprite_meta", "R")
+
+
+def run_clip(name, frames, modes, args, preset, tmp, breakdown=None):
+    """Table rows of one clip; sprite rows add their byte breakdown to `breakdown`.
+
+    ``sprites`` codes the sprite textures at half the quantizer step (the codec's
+    default), ``sprites, texture step q`` at the residual's step.
+    """
     out = []
     results = {}
     for mode in modes:
-        t0 = time.perf_counter()
-        extra = {"flow_method": args.sprite_flow} if mode == "sprites" else {}
+        t0 = time.process_time()
+        extra = {}
+        if mode.startswith("sprites"):
+            extra["flow_method"] = args.sprite_flow
+            if mode != "sprites":
+                extra["sprite_quant_step"] = args.quant_step
         res = compress_video(
-            frames, Path(tmp) / f"{mode}.m4c", mode=mode, quant_step=args.quant_step, **extra
+            frames,
+            Path(tmp) / "clip.m4c",
+            mode=mode.split(",")[0],
+            quant_step=args.quant_step,
+            **extra,
         )
         y = luma_psnr(frames, list(decompress_video(res.path)))
-        results[mode] = (res, time.perf_counter() - t0, y)
+        results[mode] = (res, time.process_time() - t0, y)
+        if mode.startswith("sprites") and breakdown is not None:
+            parts = stream_breakdown(res.path)
+            breakdown.append((name, mode, *(parts.get(k, 0) for k in SPRITE_PARTS), res.bytes))
     curve = x264_curve(frames, preset)
     diff_energy = results["difference"][0].residual_energy if "difference" in results else np.nan
     for mode, (res, sec, y) in results.items():
@@ -164,21 +183,21 @@ def main() -> None:
     )
     print(
         "| clip | prediction | residual energy | vs differencing | est. KiB | file KiB | "
-        "RGB PSNR dB | Y PSNR dB | x264 KiB at that Y PSNR | ours / x264 | s / frame |"
+        "RGB PSNR dB | Y PSNR dB | x264 KiB at that Y PSNR | ours / x264 | CPU s / frame |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    mv_rows = []
+    mv_rows, parts = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in (0, 1):
             seq = make_layered_sequence(height=96, width=128, num_frames=args.frames, rng=seed)
             frames = [(f * 255 + 0.5).astype(np.uint8) for f in seq.frames]
-            modes = ("none", "difference", "blocks", "sprites")
+            modes = ("none", "difference", "blocks", "sprites", "sprites, texture step q")
             for row in run_clip(
-                f"synthetic layers (seed {seed})", frames, modes, args, args.preset, tmp
+                f"synthetic layers (seed {seed})", frames, modes, args, args.preset, tmp, parts
             ):
                 print(row, flush=True)
         videos = args.data / "videos"
-        for clip in args.clips.split(","):
+        for clip in filter(None, args.clips.split(",")):
             path = videos / clip
             if not path.is_file():
                 print(f"| {clip} | missing | | | | | | | | | |")
@@ -191,6 +210,11 @@ def main() -> None:
             ):
                 print(row, flush=True)
             mv_rows.append((clip, *compare_mvs(frames, args.search_radius)))
+    print("\n## Sprite streams by part (bytes)\n")
+    print("| clip | prediction | textures | masks | transforms | group header | frames | file |")
+    print("|---|---|---|---|---|---|---|---|")
+    for row in parts:
+        print("| " + " | ".join(map(str, row)) + " |")
     print("\n## Our 16x16 block vectors against x264's (same frame pairs)\n")
     print("| clip | median endpoint difference px | within 1 px | partitions |")
     print("|---|---|---|---|")

@@ -158,3 +158,57 @@ def test_range_coder_round_trip_and_rate():
     assert len(data) < 1.05 * bound
     with pytest.raises(ValueError, match="truncated"):
         range_decode(data[: len(data) // 2], ctx, 8)
+
+
+def test_pad_outside_keeps_the_region_and_zeroes_empty_blocks():
+    from motion4d.apps.transform_coding import forward_dct, pad_outside, quantize
+
+    tex = make_texture(32, 48, rng=4, color=False) * 255.0
+    yy, xx = np.mgrid[0:32, 0:48]
+    inside = (xx - 20) ** 2 + ((yy - 14) * 1.5) ** 2 < 150
+    padded = pad_outside(tex, inside)
+    np.testing.assert_array_equal(padded[inside], tex[inside].astype(np.float32))
+    empty = ~inside.reshape(4, 8, 6, 8).any(axis=(1, 3))
+    levels = quantize(forward_dct(padded - 128.0), 8.0)
+    assert empty.any() and not levels[empty].any()
+    # the padded boundary blocks cost fewer levels than a hard edge to the flat fill
+    hard = quantize(forward_dct(np.where(inside, tex, 128.0) - 128.0), 8.0)
+    assert np.count_nonzero(levels) < 0.8 * np.count_nonzero(hard)
+
+
+def _two_layer_clip(num_frames):
+    layers = [
+        Layer("full", (32, 24), (10, 10), (0.6, 0.3), texture_seed=1),
+        Layer("rectangle", (22, 24), (10, 8), (-1.5, 0.5), texture_seed=2),
+    ]
+    seq = make_layered_sequence(height=48, width=64, num_frames=num_frames, layers=layers, rng=0)
+    return _u8(seq.frames)
+
+
+def test_sprites_predict_better_than_differencing_and_break_down(tmp_path):
+    from motion4d.apps import stream_breakdown
+
+    frames = _two_layer_clip(10)
+    opts = {"quant_step": 8.0, "num_layers": 2, "flow_method": "lucas-kanade"}
+    sprites = compress_video(frames, tmp_path / "s.m4c", mode="sprites", **opts)
+    diff = compress_video(frames, tmp_path / "d.m4c", mode="difference", quant_step=8.0)
+    # frame 0 has no previous frame: compare the frames both predict
+    energy = [s.residual_energy for s in sprites.frames[1:]]
+    assert np.mean(energy) < 0.7 * diff.residual_energy
+    parts = stream_breakdown(sprites.path)
+    assert sum(parts.values()) == sprites.bytes
+    assert parts["sprite_textures"] > 0 and parts["R"] > 0
+    decoded = list(decompress_video(sprites.path))
+    got = [psnr(a, b) for a, b in zip(frames, decoded, strict=True)]
+    np.testing.assert_allclose(got, [s.psnr for s in sprites.frames], rtol=1e-9)
+    # a corrupt macroblock-mode part is refused in one line
+    blob = bytearray(sprites.path.read_bytes())
+    at = parts["header"] + 2
+    for _ in range(4):  # the sprite group's parts
+        at += 4 + int.from_bytes(blob[at : at + 4], "little")
+    assert blob[at : at + 2] == b"R\x03"
+    n = int.from_bytes(blob[at + 2 : at + 6], "little")
+    blob[at + 6 : at + 6 + n] = bytes(range(7, 7 + n))
+    (tmp_path / "c.m4c").write_bytes(bytes(blob))
+    with pytest.raises(ValueError, match="corrupt: bad sprite-predicted frame"):
+        list(decompress_video(tmp_path / "c.m4c"))

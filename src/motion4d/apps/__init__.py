@@ -24,6 +24,7 @@ from motion4d.apps.compress import (
     decompress_video,
     motion_compensate,
     read_codec_header,
+    stream_breakdown,
 )
 from motion4d.apps.metadata import (
     MotionInterval,
@@ -133,6 +134,7 @@ __all__ = [
     "save_index",
     "stabilize_frames",
     "stabilize_video",
+    "stream_breakdown",
     "validate_description",
     "warp_frame",
     "write_description",

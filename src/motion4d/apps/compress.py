@@ -88,11 +88,13 @@ __all__ = [
     "decompress_video",
     "motion_compensate",
     "read_codec_header",
+    "stream_breakdown",
 ]
 
 CODEC_VERSION = 3
 _TRAJECTORY_UNIT = 16  # sprite trajectories in 1/16 pixel
 _MAGIC = b"M4DCODEC"
+_SPRITE_PARTS = ("sprite_meta", "sprite_transforms", "sprite_masks", "sprite_textures")
 _DEFAULT_GOP = {"blocks": 30, "difference": 30, "none": 1, "sprites": 16}
 
 
@@ -741,6 +743,38 @@ def _sprite_blocks(parts, sprite_pred, ref):
     mv = np.zeros((*nb, 2), np.float32)
     mv[modes == 1] = unpack_integers(parts[1], 2 * int(modes.sum())).reshape(-1, 2) / 2.0
     return _mix_blocks(sprite_pred, _compensate_planes(ref, mv), modes)
+
+
+def stream_breakdown(path: str | os.PathLike[str]) -> dict[str, int]:
+    """Bytes of a compressed video by what they code.
+
+    Keys: ``header``, the record kinds (``I``, ``P``, ``D``, ``R``, ``E``: whole
+    records), and the parts of the sprite groups: ``sprite_meta``,
+    ``sprite_transforms`` (trajectories), ``sprite_masks``, ``sprite_textures``
+    (each with its length prefix; a group record's two-byte head under ``S``).
+    The values sum to the file size.
+
+    Raises
+    ------
+    ValueError
+        As `read_codec_header`, or a truncated file.
+    """
+    name = str(path)
+    out: dict[str, int] = {}
+    with open(path, "rb") as fh:
+        _read_header(fh, name)
+        out["header"] = fh.tell()
+        while True:
+            kind, parts = _read_record(fh, name)
+            key = kind.decode("latin-1")
+            sizes = [4 + len(p) for p in parts]
+            if kind == b"S" and len(parts) == 4:
+                for part, n in zip(_SPRITE_PARTS, sizes, strict=True):
+                    out[part] = out.get(part, 0) + n
+                sizes = []
+            out[key] = out.get(key, 0) + 2 + sum(sizes)
+            if kind == b"E":
+                return out
 
 
 def decompress_video(path: str | os.PathLike[str]) -> Iterator[np.ndarray]:

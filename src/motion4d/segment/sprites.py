@@ -14,7 +14,9 @@ with Gaussian pixel noise of variance sigma^2; the background layer is opaque.
 fixed: an E-step computing for every pixel of every frame the posterior
 responsibility of each layer, ``r_l ~ v_l N(I_t; s_l, sigma^2)``, and an M-step
 warping the frames and responsibilities back to the canvas to re-estimate the
-appearances (responsibility-weighted means), the masks (how often a layer is
+appearances (responsibility-weighted means; a canvas pixel that the model shows
+but that no frame gives to its layer takes the visibility-weighted mean, so an
+unobserved hole cannot win the E-step for ever), the masks (how often a layer is
 responsible where the layers in front of it let it show) and sigma. The depth
 order of the foreground layers is the one (over all orders, for up to four
 foreground layers) whose model reconstructs the video best. The reconstruction
@@ -258,6 +260,8 @@ def _em(video, app, masks, transforms, order, margin, num_iter, sigma):
         for layer in range(num):
             num_app = np.zeros((*csize, 3), np.float64)
             den = np.zeros(csize, np.float64)
+            num_vis = np.zeros((*csize, 3), np.float64)
+            den_vis = np.zeros(csize, np.float64)
             shown = np.zeros(csize, np.float64)
             front = order[order.index(layer) + 1 :]
             for t in range(nt):
@@ -273,13 +277,18 @@ def _em(video, app, masks, transforms, order, margin, num_iter, sigma):
                     > 0.999
                 )
                 rc = _warp_to_canvas(r, transforms[layer, t], margin, csize) * inside
-                num_app += rc[..., None] * _warp_to_canvas(
-                    video[t], transforms[layer, t], margin, csize
-                )
+                vc = _warp_to_canvas(vis[layer, t], transforms[layer, t], margin, csize) * inside
+                frame = _warp_to_canvas(video[t], transforms[layer, t], margin, csize)
+                num_app += rc[..., None] * frame
                 den += rc
+                num_vis += vc[..., None] * frame
+                den_vis += vc
                 shown += _warp_to_canvas(free, transforms[layer, t], margin, csize) * inside
             seen = den > 1e-3
             app[layer][seen] = (num_app[seen] / den[seen][:, None]).astype(np.float32)
+            # shown but never responsible: the visibility-weighted mean of the frames
+            hole = ~seen & (den_vis > 1e-3)
+            app[layer][hole] = (num_vis[hole] / den_vis[hole][:, None]).astype(np.float32)
             if layer != order[0]:
                 masks[layer] = np.where(
                     shown > 1e-3, np.clip(den / np.maximum(shown, 1e-3), 0.0, 1.0), 0.0
