@@ -19,10 +19,14 @@ the registry `PREDICTIONS`:
     segmented into motion layers (`motion4d.segment.video.segment_video`), each
     layer's appearance (a sprite on a reference canvas), opacity mask and
     per-frame affine transform are fitted by `motion4d.segment.sprites.fit_sprites`;
-    the sprites are intra-coded once per group, the masks stored and the
+    the sprites are intra-coded once per group where a frame shows them (the
+    rest of each canvas padded, `pad_outside`), the masks stored and the
     transforms coded as sprite trajectories (the canvas corners in every frame,
     1/16 pixel, as MPEG-4 Visual's sprite warping points), and every frame is
-    predicted by composing the decoded sprites.
+    predicted by composing the decoded sprites; each macroblock then keeps the
+    sprites or takes a block motion vector from the previous decoded frame,
+    whichever predicts it better (MPEG-4's global motion compensation,
+    ``mcsel``), so the sprites never predict a block worse than ``blocks``.
 ``difference``
     Frame differencing: the previous decoded frame (zero motion).
 ``none``
@@ -31,9 +35,10 @@ the registry `PREDICTIONS`:
 File format (version `CODEC_VERSION`): ``M4DCODEC``, a little-endian uint16
 version, a uint32 length and a JSON header, then records: one kind byte
 (``I`` intra, ``P`` motion-compensated, ``D`` difference, ``S`` sprite group,
-``R`` sprite-predicted residual, ``E`` end), a part count byte and
-length-prefixed parts. The range coder's adaptive models carry over from record
-to record, so decoding is sequential. `decompress_video` streams frames back.
+``R`` sprite-predicted residual: macroblock modes, vectors, levels; ``E`` end),
+a part count byte and length-prefixed parts. The range coder's adaptive models
+carry over from record to record, so decoding is sequential. `decompress_video`
+streams frames back.
 
 References
 ----------
