@@ -26,7 +26,8 @@ the registry `PREDICTIONS`:
     predicted by composing the decoded sprites; each macroblock then keeps the
     sprites or takes a block motion vector from the previous decoded frame,
     whichever predicts it better (MPEG-4's global motion compensation,
-    ``mcsel``), so the sprites never predict a block worse than ``blocks``.
+    ``mcsel``): after the stream's first frame the sprites never predict a
+    block worse than ``blocks`` would.
 ``difference``
     Frame differencing: the previous decoded frame (zero motion).
 ``none``
