@@ -73,6 +73,7 @@ from motion4d.apps.transform_coding import (
     inverse_dct,
     pack_integers,
     pack_levels,
+    pack_symbols,
     pad_outside,
     planes_to_rgb,
     psnr,
@@ -81,6 +82,7 @@ from motion4d.apps.transform_coding import (
     symbol_bits,
     unpack_integers,
     unpack_levels,
+    unpack_symbols,
 )
 from motion4d.io.atomic import atomic_path
 
@@ -100,6 +102,7 @@ __all__ = [
 CODEC_VERSION = 3
 _TRAJECTORY_UNIT = 16  # sprite trajectories in 1/16 pixel
 _MAGIC = b"M4DCODEC"
+_SIDE_CONTEXTS = 3  # macroblock modes, vector dx, vector dy
 _SPRITE_PARTS = ("sprite_meta", "sprite_transforms", "sprite_masks", "sprite_textures")
 _DEFAULT_GOP = {"blocks": 30, "difference": 30, "none": 1, "sprites": 16}
 
@@ -518,7 +521,13 @@ def compress_video(
         "search_radius": search_radius,
     }
     stats: list[FrameStats] = []
-    state: dict = {"ref": None, "count": 0, "group": [], "tables": new_tables(LEVEL_CONTEXTS)}
+    state: dict = {
+        "ref": None,
+        "count": 0,
+        "group": [],
+        "tables": new_tables(LEVEL_CONTEXTS),
+        "side": new_tables(_SIDE_CONTEXTS),
+    }
     header = {"mode": mode, "quant_step": step, "gop": gop, "fps": fps}
     source = progress(frames) if progress is not None else frames
     with atomic_path(path, "compressed video") as tmp, open(tmp, "wb") as fh:
@@ -620,16 +629,18 @@ def _mix_blocks(sprite_pred, motion_pred, modes):
     return out
 
 
-def _select_blocks(planes, sprite_pred, ref, search_radius):
+def _select_blocks(planes, sprite_pred, state, search_radius):
     """Per macroblock, the sprite prediction or block motion compensation (MPEG-4 ``mcsel``).
 
     As MPEG-4 Visual's global motion compensation lets every macroblock choose
     between the sprite-warped prediction and a local motion vector, each 16 x 16
     block takes whichever of the composed sprites and `block_motion` from the
-    previous decoded frame leaves the smaller luma SSE (the sprites where there is
-    no previous frame). Returns the prediction, the record parts (modes, vectors
-    of the motion-compensated blocks) and their estimated bits.
+    previous decoded frame ``state["ref"]`` leaves the smaller luma SSE (the sprites
+    where there is no previous frame). Returns the prediction, the record parts (the
+    modes, then the half-pel vectors of the motion-compensated blocks, range-coded
+    with the adaptive models ``state["side"]``) and their estimated bits.
     """
+    ref = state["ref"]
     nb = (planes[0].shape[0] // MACROBLOCK, planes[0].shape[1] // MACROBLOCK)
     modes = np.zeros(nb, np.int32)
     half = np.zeros((0, 2), np.int32)
@@ -641,8 +652,16 @@ def _select_blocks(planes, sprite_pred, ref, search_radius):
         modes[_block_sse(planes[0] - motion[0], MACROBLOCK) < sse_sprite] = 1
         half = np.round(mv[modes == 1] * 2).astype(np.int32)
         pred = _mix_blocks(sprite_pred, motion, modes)
-    head = [pack_integers(modes), pack_integers(half)]
+    head = [
+        pack_symbols(modes, np.zeros(modes.size, np.int64), state["side"]),
+        pack_symbols(half, _vector_contexts(len(half)), state["side"]),
+    ]
     return pred, head, symbol_bits(modes) + symbol_bits(half)
+
+
+def _vector_contexts(count: int) -> np.ndarray:
+    """Contexts of `count` (dx, dy) vectors in the side-information models: 1 for dx, 2 for dy."""
+    return np.tile(np.array([1, 2], np.int64), count)
 
 
 def _encode_group(fh, state, step, sprite) -> list[FrameStats]:
@@ -673,7 +692,7 @@ def _encode_group(fh, state, step, sprite) -> list[FrameStats]:
     for k, frame in enumerate(chunk):
         planes = rgb_to_planes(frame)
         pred, head, mode_bits = _select_blocks(
-            planes, rgb_to_planes(prediction[k]), state["ref"], sprite["search_radius"]
+            planes, rgb_to_planes(prediction[k]), state, sprite["search_radius"]
         )
         levels, decoded = _code(planes, pred, step)
         nbytes = _write_record(fh, b"R", [*head, pack_levels(levels, state["tables"])])
@@ -738,16 +757,18 @@ def _read_header(fh, path: str) -> dict:
         raise ValueError(f"{path!r} has a corrupt header") from None
 
 
-def _sprite_blocks(parts, sprite_pred, ref):
+def _sprite_blocks(parts, sprite_pred, ref, side):
     """Decoder side of `_select_blocks`."""
     nb = (sprite_pred[0].shape[0] // MACROBLOCK, sprite_pred[0].shape[1] // MACROBLOCK)
-    modes = unpack_integers(parts[0], nb[0] * nb[1]).reshape(nb)
+    modes = unpack_symbols(parts[0], np.zeros(nb[0] * nb[1], np.int64), side).reshape(nb)
+    count = int((modes == 1).sum())
+    half = unpack_symbols(parts[1], _vector_contexts(count), side)
     if not modes.any():
         return sprite_pred
     if ref is None or modes.min() < 0 or modes.max() > 1:
         raise ValueError("bad macroblock modes")
     mv = np.zeros((*nb, 2), np.float32)
-    mv[modes == 1] = unpack_integers(parts[1], 2 * int(modes.sum())).reshape(-1, 2) / 2.0
+    mv[modes == 1] = half.reshape(-1, 2) / 2.0
     return _mix_blocks(sprite_pred, _compensate_planes(ref, mv), modes)
 
 
@@ -799,7 +820,7 @@ def decompress_video(path: str | os.PathLike[str]) -> Iterator[np.ndarray]:
         probe = rgb_to_planes(np.zeros((h, w, 3), np.uint8))
         shapes = [p.shape for p in probe]
         ref, sprites, k = None, None, 0
-        tables = new_tables(LEVEL_CONTEXTS)
+        tables, side = new_tables(LEVEL_CONTEXTS), new_tables(_SIDE_CONTEXTS)
         while True:
             kind, parts = _read_record(fh, name)
             if kind == b"E":
@@ -820,7 +841,8 @@ def decompress_video(path: str | os.PathLike[str]) -> Iterator[np.ndarray]:
                 pred = _compensate_planes(ref, mv.astype(np.float32))
             elif kind == b"R" and sprites is not None and k < len(sprites):
                 try:
-                    pred, k = _sprite_blocks(parts, rgb_to_planes(sprites[k]), ref), k + 1
+                    pred = _sprite_blocks(parts, rgb_to_planes(sprites[k]), ref, side)
+                    k += 1
                 except (ValueError, IndexError):
                     raise ValueError(f"{name!r} is corrupt: bad sprite-predicted frame") from None
             else:

@@ -40,6 +40,7 @@ __all__ = [
     "inverse_dct",
     "pack_integers",
     "pack_levels",
+    "pack_symbols",
     "pad_outside",
     "padded_size",
     "planes_to_rgb",
@@ -49,6 +50,7 @@ __all__ = [
     "symbol_bits",
     "unpack_integers",
     "unpack_levels",
+    "unpack_symbols",
 ]
 
 MACROBLOCK = 16
@@ -245,6 +247,25 @@ def unpack_levels(data: bytes, shapes: list[tuple[int, int]], tables=None) -> li
         out.append(np.ascontiguousarray(np.moveaxis(lv, (0, 1), (2, 3))))
         start += n
     return out
+
+
+def pack_symbols(values: np.ndarray, contexts: np.ndarray, tables) -> bytes:
+    """Signed integers to bytes: zig-zag folded, range-coded with one adaptive model per context.
+
+    For short streams of side information (macroblock modes, motion vectors), where
+    LZMA's own overhead would dominate; `tables` (``range_coder.new_tables(n)``)
+    carry the models from call to call, as in `pack_levels`.
+    """
+    from motion4d.apps.range_coder import range_encode
+
+    return range_encode(_zigzag(np.ravel(values)), np.ravel(contexts), len(tables[1]), tables)
+
+
+def unpack_symbols(data: bytes, contexts: np.ndarray, tables) -> np.ndarray:
+    """Inverse of `pack_symbols`: one int32 per context given, tables in the same state."""
+    from motion4d.apps.range_coder import range_decode
+
+    return _unzigzag(range_decode(data, np.ravel(contexts), len(tables[1]), tables))
 
 
 def _entropy(symbols: np.ndarray) -> float:
