@@ -130,7 +130,9 @@ def run_clip(name, frames, modes, args, preset, tmp, breakdown=None):
     """Table rows of one clip; sprite rows add their byte breakdown to `breakdown`.
 
     ``sprites`` codes the sprite textures at half the quantizer step (the codec's
-    default), ``sprites, texture step q`` at the residual's step.
+    default), ``sprites, texture step q`` at the residual's step; ``sprites, one
+    group`` fits one sprite model to the whole clip (the codec's default group is 16
+    frames).
     """
     out = []
     results = {}
@@ -139,8 +141,10 @@ def run_clip(name, frames, modes, args, preset, tmp, breakdown=None):
         extra = {}
         if mode.startswith("sprites"):
             extra["flow_method"] = args.sprite_flow
-            if mode != "sprites":
+            if mode.endswith("texture step q"):
                 extra["sprite_quant_step"] = args.quant_step
+            if mode.endswith("one group"):
+                extra["gop"] = len(frames)
         res = compress_video(
             frames,
             Path(tmp) / "clip.m4c",
@@ -191,7 +195,9 @@ def main() -> None:
         for seed in (0, 1):
             seq = make_layered_sequence(height=96, width=128, num_frames=args.frames, rng=seed)
             frames = [(f * 255 + 0.5).astype(np.uint8) for f in seq.frames]
-            modes = ("none", "difference", "blocks", "sprites", "sprites, texture step q")
+            modes = ["none", "difference", "blocks", "sprites", "sprites, texture step q"]
+            if args.frames > 16:
+                modes.append("sprites, one group")
             for row in run_clip(
                 f"synthetic layers (seed {seed})", frames, modes, args, args.preset, tmp, parts
             ):
