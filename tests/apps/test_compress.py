@@ -212,3 +212,18 @@ def test_sprites_predict_better_than_differencing_and_break_down(tmp_path):
     (tmp_path / "c.m4c").write_bytes(bytes(blob))
     with pytest.raises(ValueError, match="corrupt: bad sprite-predicted frame"):
         list(decompress_video(tmp_path / "c.m4c"))
+
+
+def test_pack_symbols_round_trip_with_carried_models():
+    from motion4d.apps.range_coder import new_tables
+    from motion4d.apps.transform_coding import pack_symbols, unpack_symbols
+
+    rng = np.random.default_rng(1)
+    chunks = [rng.integers(-3, 4, 40) for _ in range(3)]
+    ctx = [np.arange(40) % 3 for _ in chunks]
+    enc, dec = new_tables(3), new_tables(3)
+    data = [pack_symbols(v, c, enc) for v, c in zip(chunks, ctx, strict=True)]
+    for blob, v, c in zip(data, chunks, ctx, strict=True):
+        np.testing.assert_array_equal(unpack_symbols(blob, c, dec), v)
+    # the models learn: the last chunk costs less than the first would with fresh models
+    assert len(data[-1]) < len(pack_symbols(chunks[-1], ctx[-1], new_tables(3)))
