@@ -84,13 +84,19 @@ class Factorization:
         return self.motion @ self.shape + self.translation[:, None]
 
 
-def _check_w(w: object, name: str = "W") -> np.ndarray:
+def _check_w_shape(w: object, name: str = "W") -> np.ndarray:
+    """A numeric (2F, N) measurement matrix as float64 (missing entries not checked)."""
     arr = np.asarray(w)
     if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
         raise TypeError(f"{name} must be a numeric (2F, N) array; got dtype {arr.dtype}")
     arr = arr.astype(np.float64)
     if arr.ndim != 2 or arr.shape[0] < 2 or arr.shape[0] % 2:
         raise ValueError(f"{name} must have shape (2F, N); got {arr.shape}")
+    return arr
+
+
+def _check_w(w: object, name: str = "W") -> np.ndarray:
+    arr = _check_w_shape(w, name)
     if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be complete and finite (factorization needs complete data)")
     return arr
@@ -331,12 +337,7 @@ def costeira_kanade(
 
 def _check_w_missing(w: object) -> tuple[np.ndarray, np.ndarray]:
     """(2F, N) matrix with NaN for missing entries; x and y of a point vanish together."""
-    arr = np.asarray(w)
-    if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
-        raise TypeError(f"W must be a numeric (2F, N) array; got dtype {arr.dtype}")
-    arr = arr.astype(np.float64)
-    if arr.ndim != 2 or arr.shape[0] < 2 or arr.shape[0] % 2:
-        raise ValueError(f"W must have shape (2F, N); got {arr.shape}")
+    arr = _check_w_shape(w)
     if np.isinf(arr).any():
         raise ValueError("W has infinite entries (mark missing entries with NaN)")
     known = np.isfinite(arr)
