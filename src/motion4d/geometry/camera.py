@@ -135,10 +135,7 @@ def normalize_points(K: object, points: object) -> np.ndarray:
     -------
     ndarray of shape (N, 2)
     """
-    k = _check_k(K)
-    p = check_points(points, "points")
-    h = np.column_stack([p, np.ones(len(p))]) @ np.linalg.inv(k).T
-    return h[:, :2] / h[:, 2:]
+    return _map_homogeneous(_check_k(K), points, inverse=True)
 
 
 def denormalize_points(K: object, points: object) -> np.ndarray:
@@ -153,9 +150,13 @@ def denormalize_points(K: object, points: object) -> np.ndarray:
     -------
     ndarray of shape (N, 2)
     """
-    k = _check_k(K)
+    return _map_homogeneous(_check_k(K), points)
+
+
+def _map_homogeneous(m: np.ndarray, points: object, *, inverse: bool = False) -> np.ndarray:
+    """Points (N, 2) through the 3 x 3 matrix `m` (or its inverse) in homogeneous coordinates."""
     p = check_points(points, "points")
-    h = np.column_stack([p, np.ones(len(p))]) @ k.T
+    h = np.column_stack([p, np.ones(len(p))]) @ (np.linalg.inv(m) if inverse else m).T
     return h[:, :2] / h[:, 2:]
 
 
