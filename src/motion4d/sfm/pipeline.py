@@ -311,6 +311,14 @@ def run_sfm(
     next(it, None)
     if src.suffix.lower() in (".npz", ".mat") and src.is_file():
         return _run_tracks_file(src, engine, camera, it)
+    colmap = {
+        "mapper": mapper,
+        "overlap": overlap,
+        "loop_closure": loop_closure,
+        "camera_model": camera_model,
+        "intrinsics": intrinsics,
+        "seed": seed,
+    }
     video = _is_video(src)
     if not video:
         if mask_moving or masks is not None:
@@ -321,16 +329,7 @@ def run_sfm(
         next(it, None)
         next(it, None)
         res = reconstruct_colmap(
-            src,
-            work / "colmap",
-            image_names=names,
-            matcher=matcher or "exhaustive",
-            mapper=mapper,
-            overlap=overlap,
-            loop_closure=loop_closure,
-            camera_model=camera_model,
-            intrinsics=intrinsics,
-            seed=seed,
+            src, work / "colmap", image_names=names, matcher=matcher or "exhaustive", **colmap
         )
         for _ in it:
             pass
@@ -377,13 +376,7 @@ def run_sfm(
             work / "colmap",
             image_names=names,
             matcher=matcher or "sequential",
-            mapper=mapper,
-            overlap=overlap,
-            loop_closure=loop_closure,
-            camera_model=camera_model,
-            intrinsics=intrinsics,
             mask_dir=mask_dir,
-            seed=seed,
             tracks=_unmasked(sel.tracks, keys, used) if use_tracks else None,
             track_rows=list(keys) if use_tracks else None,
             video=True,
