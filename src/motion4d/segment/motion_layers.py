@@ -178,9 +178,7 @@ def fit_affine_flow(
     """
     f = check_flow(flow)
     h, w = f.shape[:2]
-    sel = np.isfinite(f).all(axis=2)
-    if mask is not None:
-        sel &= np.asarray(mask, bool)
+    sel = _region(f, mask)
     ys, xs = np.nonzero(sel)
     if len(xs) < 3:
         return None
@@ -193,6 +191,14 @@ def fit_affine_flow(
     if not ok[0]:
         return None
     return _affine_centered_to_motion(sol[0].T.reshape(1, 6), cx, cy)[0]
+
+
+def _region(flow: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+    """Pixels with finite flow, inside `mask` when given -> (H, W) bool."""
+    sel = np.isfinite(flow).all(axis=2)
+    if mask is not None:
+        sel &= np.asarray(mask, bool)
+    return sel
 
 
 def _affine_centered_to_motion(p: np.ndarray, cx: float, cy: float) -> np.ndarray:
@@ -223,10 +229,7 @@ def fit_homography_flow(
     from motion4d.geometry import HomographyModel
 
     f = check_flow(flow)
-    sel = np.isfinite(f).all(axis=2)
-    if mask is not None:
-        sel &= np.asarray(mask, bool)
-    ys, xs = np.nonzero(sel)
+    ys, xs = np.nonzero(_region(f, mask))
     if len(xs) < 8:
         return None
     if len(xs) > max_points:
