@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from motion4d.segment.metrics import check_label_pair
+
 __all__ = [
     "UNLABELLED",
     "MaskScores",
@@ -40,17 +42,7 @@ UNLABELLED = -1
 """Label of a pixel assigned to no layer (written as 255 in PNG label maps)."""
 
 
-def _check_label_maps(labels_true: object, labels_pred: object) -> tuple[np.ndarray, np.ndarray]:
-    t = np.asarray(labels_true)
-    p = np.asarray(labels_pred)
-    for name, arr in (("labels_true", t), ("labels_pred", p)):
-        if arr.ndim not in (2, 3):
-            raise ValueError(f"{name} must have shape (H, W) or (T, H, W); got {arr.shape}")
-        if not (np.issubdtype(arr.dtype, np.integer) or arr.dtype == np.bool_):
-            raise TypeError(f"{name} must hold integer labels; got dtype {arr.dtype}")
-    if t.shape != p.shape:
-        raise ValueError(f"labels_pred must have the shape of labels_true {t.shape}; got {p.shape}")
-    return t.astype(np.int64), p.astype(np.int64)
+_MAPS = {"ndims": (2, 3), "shape": "(H, W) or (T, H, W)"}
 
 
 def iou(mask_true: object, mask_pred: object) -> float:
@@ -93,7 +85,7 @@ def iou_matrix(
     clusters : ndarray of shape (C,), int64
         Predicted layer ids.
     """
-    t, p = _check_label_maps(labels_true, labels_pred)
+    t, p = check_label_pair(labels_true, labels_pred, **_MAPS)
     keep = t >= 0
     t, p = t[keep], p[keep]
     groups = np.unique(t)
@@ -240,7 +232,7 @@ def evaluate_masks(
     """
     from scipy.optimize import linear_sum_assignment
 
-    t, p = _check_label_maps(labels_true, labels_pred)
+    t, p = check_label_pair(labels_true, labels_pred, **_MAPS)
     ious, groups, clusters = iou_matrix(t, p)
     if len(groups) == 0:
         raise ValueError("labels_true holds no labelled pixel")

@@ -19,14 +19,41 @@ import numpy as np
 __all__ = ["best_match_labels", "confusion_matrix", "misclassification_error"]
 
 
-def _check_labels(labels_true: object, labels_pred: object) -> tuple[np.ndarray, np.ndarray]:
+def check_label_pair(
+    labels_true: object,
+    labels_pred: object,
+    *,
+    ndims: tuple[int, ...] = (1,),
+    shape: str = "(N,)",
+) -> tuple[np.ndarray, np.ndarray]:
+    """Validate true and predicted integer labels of one shape -> both as int64.
+
+    Parameters
+    ----------
+    labels_true, labels_pred : array_like of int or bool
+    ndims : tuple of int, default (1,)
+        The accepted numbers of dimensions.
+    shape : str, default "(N,)"
+        The accepted shapes, as the error message names them.
+
+    Returns
+    -------
+    labels_true, labels_pred : ndarray of int64
+
+    Raises
+    ------
+    ValueError
+        If an array has another number of dimensions, or the two shapes differ.
+    TypeError
+        If an array does not hold integers.
+    """
     t = np.asarray(labels_true)
     p = np.asarray(labels_pred)
     for name, arr in (("labels_true", t), ("labels_pred", p)):
-        if arr.ndim != 1:
-            raise ValueError(f"{name} must be a 1-D label array; got shape {arr.shape}")
+        if arr.ndim not in ndims:
+            raise ValueError(f"{name} must have shape {shape}; got {arr.shape}")
         if not (np.issubdtype(arr.dtype, np.integer) or arr.dtype == np.bool_):
-            raise TypeError(f"{name} must hold integers; got dtype {arr.dtype}")
+            raise TypeError(f"{name} must hold integer labels; got dtype {arr.dtype}")
     if t.shape != p.shape:
         raise ValueError(f"labels_pred must have the shape of labels_true {t.shape}; got {p.shape}")
     return t.astype(np.int64), p.astype(np.int64)
@@ -50,7 +77,7 @@ def confusion_matrix(
     groups : ndarray of shape (G,), int64
     clusters : ndarray of shape (C,), int64
     """
-    t, p = _check_labels(labels_true, labels_pred)
+    t, p = check_label_pair(labels_true, labels_pred)
     keep = t >= 0
     t, p = t[keep], p[keep]
     groups, ti = np.unique(t, return_inverse=True)
@@ -76,7 +103,7 @@ def best_match_labels(labels_true: object, labels_pred: object) -> np.ndarray:
     """
     from scipy.optimize import linear_sum_assignment
 
-    _, p = _check_labels(labels_true, labels_pred)
+    _, p = check_label_pair(labels_true, labels_pred)
     counts, groups, clusters = confusion_matrix(labels_true, labels_pred)
     rows, cols = linear_sum_assignment(counts, maximize=True)
     mapping = {int(clusters[c]): int(groups[r]) for r, c in zip(rows, cols, strict=True)}
