@@ -43,22 +43,47 @@ def read_image(path: str | os.PathLike[str], *, gray: bool = False) -> np.ndarra
     ValueError
         If the file is empty, truncated or not an image.
     """
+    p = Path(path)
+    raw = decode_image_file(p)
+    if raw.ndim == 3:
+        if raw.shape[2] == 4:
+            raw = raw[..., :3]
+        raw = raw[..., ::-1]
+    return check_image(raw, str(p), gray=gray, min_size=1)
+
+
+def decode_image_file(path: str | os.PathLike[str], what: str = "image file") -> np.ndarray:
+    """The pixels of an image file as OpenCV decodes them (BGR order, any depth).
+
+    Parameters
+    ----------
+    path : path-like
+    what : str, default "image file"
+        What the file is, for the missing-file message.
+
+    Returns
+    -------
+    ndarray of shape (H, W) or (H, W, C)
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ValueError
+        If the file is empty or OpenCV cannot decode it.
+    """
     import cv2
 
     p = Path(path)
     if not p.is_file():
-        raise FileNotFoundError(f"no such image file: {str(p)!r}")
+        raise FileNotFoundError(f"no such {what}: {str(p)!r}")
     data = np.fromfile(p, dtype=np.uint8)
     if data.size == 0:
         raise ValueError(f"{str(p)!r} is empty")
     raw = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
     if raw is None:
         raise ValueError(f"{str(p)!r} is not a readable image (corrupt or unsupported format)")
-    if raw.ndim == 3:
-        if raw.shape[2] == 4:
-            raw = raw[..., :3]
-        raw = raw[..., ::-1]
-    return check_image(raw, str(p), gray=gray, min_size=1)
+    return raw
 
 
 def write_image(path: str | os.PathLike[str], image: np.ndarray) -> None:

@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-from motion4d.io.image import write_image
+from motion4d.io.image import decode_image_file, write_image
 
 __all__ = [
     "MAX_LABEL_LAYERS",
@@ -83,15 +83,8 @@ def read_label_map(path: str | os.PathLike[str]) -> np.ndarray:
     """
     from pathlib import Path
 
-    import cv2
-
     p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"no such label map: {str(p)!r}")
-    data = np.fromfile(p, dtype=np.uint8)
-    raw = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-    if raw is None:
-        raise ValueError(f"{str(p)!r} is not a readable image (empty, corrupt or unsupported)")
+    raw = decode_image_file(p, "label map")
     if raw.ndim != 2 or raw.dtype != np.uint8:
         raise ValueError(
             f"{str(p)!r} is not an 8-bit gray label map (shape {raw.shape}, {raw.dtype})"

@@ -90,17 +90,11 @@ def list_images(root: Path) -> list[str]:
 
 def check_image_sizes(root: Path, names: Sequence[str]) -> None:
     """All images must exist, decode and share one size (one camera)."""
-    import cv2
+    from motion4d.io.image import decode_image_file
 
     size0 = None
     for name in names:
-        p = root / name
-        if not p.is_file():
-            raise FileNotFoundError(f"image file not found: {str(p)!r}")
-        data = np.fromfile(p, dtype=np.uint8)
-        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-        if img is None:
-            raise ValueError(f"{str(p)!r} is not a readable image")
+        img = decode_image_file(root / name)
         size = (img.shape[1], img.shape[0])
         if size0 is None:
             size0 = size
