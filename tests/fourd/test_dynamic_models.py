@@ -166,19 +166,28 @@ def test_models_need_two_times(blob_scene):
             MODELS.get(name).function.fit(one, iters=2)
 
 
+def test_select_subsets_images_cameras_times_views_and_depths(blob_scene):
+    scene, pts = blob_scene
+    keep = scene.views == 1
+    sub = scene.select(keep)
+    idx = np.flatnonzero(keep)
+    np.testing.assert_array_equal(sub.images, scene.images[idx])
+    np.testing.assert_array_equal(sub.depths, scene.depths[idx])
+    np.testing.assert_array_equal(sub.times, scene.times[idx])
+    assert (sub.views == 1).all() and sub.cameras == tuple(scene.cameras[i] for i in idx)
+    np.testing.assert_array_equal(sub.points, pts)
+    at = scene.at_time(scene.times[0])
+    assert len(at.images) == int(np.isclose(scene.times, scene.times[0]).sum())
+    with pytest.raises(ValueError, match="bool array"):
+        scene.select(np.flatnonzero(keep))
+    with pytest.raises(ValueError, match="bool array"):
+        scene.select(keep[:-1])
+
+
 def _one_camera_per_time(scene):
     """Camera v at the v-th time only, no depth, no shipped points (the D-NeRF layout)."""
     keep = np.array([v == round(t * 2) for v, t in zip(scene.views, scene.times, strict=True)])
-    return replace(
-        scene,
-        images=scene.images[keep],
-        cameras=tuple(c for c, k in zip(scene.cameras, keep, strict=True) if k),
-        times=scene.times[keep],
-        views=scene.views[keep],
-        depths=None,
-        points=None,
-        colors=None,
-    )
+    return replace(scene.select(keep), depths=None, points=None, colors=None)
 
 
 def test_sequence_points_pool_all_views_when_a_time_has_one(blob_scene):

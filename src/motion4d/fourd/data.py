@@ -162,6 +162,25 @@ class SceneData:
         sel = np.isclose(self.times, t)
         if not sel.any():
             raise ValueError(f"no image at time {t}")
+        return self.select(sel)
+
+    def select(self, keep: object) -> SceneData:
+        """The images where the boolean mask `keep` (one entry per image) is true.
+
+        Images, cameras, times, views and depths are subset alike; the shipped
+        points and everything else are kept as they are.
+
+        Raises
+        ------
+        ValueError
+            If `keep` is not a boolean array with one entry per image.
+        """
+        sel = np.asarray(keep)
+        if sel.dtype != np.bool_ or sel.shape != (len(self.images),):
+            raise ValueError(
+                f"keep must be a bool array of shape ({len(self.images)},); got {sel.dtype} "
+                f"{sel.shape}"
+            )
         return replace(
             self,
             images=self.images[sel],
