@@ -24,21 +24,7 @@ from motion4d.fourd import (  # noqa: E402
 )
 from motion4d.fourd.variation_curves import gaussians_from_variations  # noqa: E402
 from motion4d.fourd.variation_field import VariationDecoder  # noqa: E402
-from motion4d.geometry.rotations import matrix_to_quat  # noqa: E402
-
-
-def _qmul(a, b):
-    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ],
-        -1,
-    )
+from motion4d.geometry.rotations import matrix_to_quat, quat_multiply  # noqa: E402
 
 
 def two_part_model(n=600, times=5, seed=0) -> DynamicGaussians:
@@ -57,7 +43,7 @@ def two_part_model(n=600, times=5, seed=0) -> DynamicGaussians:
         m[left] = x0[left] @ rot.T
         m[~left] += [0.3 * t, 0.1 * np.sin(3 * t), 0.0]
         q = q0.copy()
-        q[left] = _qmul(matrix_to_quat(rot[None])[0], q0[left])
+        q[left] = quat_multiply(matrix_to_quat(rot[None])[0], q0[left])
         means.append(m)
         quats.append(q)
     f = lambda a: torch.tensor(np.stack(a), dtype=torch.float32)  # noqa: E731

@@ -5,6 +5,9 @@ from hypothesis import strategies as st
 
 from motion4d.io.ply import GaussianPly, read_gaussian_ply, write_gaussian_ply
 
+# the 3DGS properties after the colour coefficients, in file order
+TAIL = ["opacity", *(f"scale_{i}" for i in range(3)), *(f"rot_{i}" for i in range(4))]
+
 
 def _random(n, k, seed=0):
     rng = np.random.default_rng(seed)
@@ -35,16 +38,7 @@ def test_standard_layout(tmp_path):
     props = [ln.split()[-1] for ln in header.splitlines() if ln.startswith("property")]
     assert props[:9] == ["x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2"]
     assert props[9:18] == [f"f_rest_{i}" for i in range(9)]
-    assert props[18:] == [
-        "opacity",
-        "scale_0",
-        "scale_1",
-        "scale_2",
-        "rot_0",
-        "rot_1",
-        "rot_2",
-        "rot_3",
-    ]
+    assert props[18:] == TAIL
     assert "binary_little_endian" in header
     body = np.frombuffer(data[data.index(b"end_header\n") + 11 :], "<f4").reshape(2, -1)
     # f_rest is channel-major: f_rest_0..2 are the red coefficients 1..3
@@ -53,22 +47,7 @@ def test_standard_layout(tmp_path):
 
 
 def test_ascii_ply(tmp_path):
-    names = [
-        "x",
-        "y",
-        "z",
-        "f_dc_0",
-        "f_dc_1",
-        "f_dc_2",
-        "opacity",
-        "scale_0",
-        "scale_1",
-        "scale_2",
-        "rot_0",
-        "rot_1",
-        "rot_2",
-        "rot_3",
-    ]
+    names = ["x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", *TAIL]
     text = (
         "ply\nformat ascii 1.0\nelement vertex 1\n"
         + "".join(f"property float {n}\n" for n in names)
