@@ -74,14 +74,14 @@ def _window(buf, off, h, w, x, y, half, out):  # pragma: no cover - compiled
     x0 = int(fx) - half
     y0 = int(fy) - half
     side = 2 * half + 1
+    ax = x - fx
+    ay = y - fy
+    w00 = np.float32((1.0 - ax) * (1.0 - ay))
+    w01 = np.float32(ax * (1.0 - ay))
+    w10 = np.float32((1.0 - ax) * ay)
+    w11 = np.float32(ax * ay)
+    k = 0
     if x0 >= 0 and y0 >= 0 and x0 + side < w and y0 + side < h:
-        ax = x - fx
-        ay = y - fy
-        w00 = np.float32((1.0 - ax) * (1.0 - ay))
-        w01 = np.float32(ax * (1.0 - ay))
-        w10 = np.float32((1.0 - ax) * ay)
-        w11 = np.float32(ax * ay)
-        k = 0
         for r in range(side):
             i = off + (y0 + r) * w + x0
             for c in range(side):
@@ -95,13 +95,6 @@ def _window(buf, off, h, w, x, y, half, out):  # pragma: no cover - compiled
     else:
         # near the border: the same weights with clamped indices, which is bilinear
         # sampling of the image with its border replicated (as `_sample` does)
-        ax = x - fx
-        ay = y - fy
-        w00 = np.float32((1.0 - ax) * (1.0 - ay))
-        w01 = np.float32(ax * (1.0 - ay))
-        w10 = np.float32((1.0 - ax) * ay)
-        w11 = np.float32(ax * ay)
-        k = 0
         for r in range(side):
             r0 = min(max(y0 + r, 0), h - 1)
             r1 = min(max(y0 + r + 1, 0), h - 1)
