@@ -70,6 +70,14 @@ def bin_gaussians(means2d, extents, order, width, height, tile):  # pragma: no c
 
 
 @njit(cache=True, inline="always")
+def _tile_box(t, ntx, tile, width, height):  # pragma: no cover - numba
+    """Pixel range [x0, x1) x [y0, y1) of tile t (row-major, ntx tiles a row)."""
+    ty, tx = t // ntx, t % ntx
+    x0, y0 = tx * tile, ty * tile
+    return x0, min(x0 + tile, width), y0, min(y0 + tile, height)
+
+
+@njit(cache=True, inline="always")
 def _box(means2d, extents, g, x0, x1, y0, y1):  # pragma: no cover - numba
     """Pixel range [j0, j1] x [i0, i1] of Gaussian g's padded box inside a tile."""
     mx, my = means2d[g, 0], means2d[g, 1]
@@ -111,9 +119,7 @@ def composite_forward(
     trans = np.ones((height, width), dtype=feats.dtype)
     last = np.zeros((height, width), dtype=np.int64)
     for t in prange(ntx * nty):
-        ty, tx = t // ntx, t % ntx
-        x0, y0 = tx * tile, ty * tile
-        x1, y1 = min(x0 + tile, width), min(y0 + tile, height)
+        x0, x1, y0, y1 = _tile_box(t, ntx, tile, width, height)
         tw = x1 - x0
         npix = tw * (y1 - y0)
         start, end = offsets[t], offsets[t + 1]
@@ -195,9 +201,7 @@ def composite_backward(
     nc = feats.shape[1]
     grads = np.zeros((entries.shape[0], 6 + nc), dtype=feats.dtype)
     for t in prange(ntx * nty):
-        ty, tx = t // ntx, t % ntx
-        x0, y0 = tx * tile, ty * tile
-        x1, y1 = min(x0 + tile, width), min(y0 + tile, height)
+        x0, x1, y0, y1 = _tile_box(t, ntx, tile, width, height)
         tw = x1 - x0
         npix = tw * (y1 - y0)
         start = offsets[t]
