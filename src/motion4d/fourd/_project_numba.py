@@ -45,6 +45,16 @@ def _rotmat(qw, qx, qy, qz):  # pragma: no cover - numba
     )
 
 
+@njit(cache=True, inline="always")
+def _jacobian_view(view, fx, fy, zs, tx, ty, t0, t1):  # pragma: no cover - numba
+    """Rows t0, t1 of T = J W: perspective Jacobian at the clamped centre, view rotation W."""
+    j00, j02 = fx / zs, -fx * tx / (zs * zs)
+    j11, j12 = fy / zs, -fy * ty / (zs * zs)
+    for k in range(3):
+        t0[k] = j00 * view[0, k] + j02 * view[2, k]
+        t1[k] = j11 * view[1, k] + j12 * view[2, k]
+
+
 @njit(parallel=True, cache=True)
 def project_forward(
     means, quats, scales, view, K, width, height, near, far, eps2d, sigma_extent, margin
@@ -136,11 +146,7 @@ def _forward_one(
     zs = z if z > near else 1.0
     tx = zs * min(max(x / zs, lox), hix)
     ty = zs * min(max(y / zs, loy), hiy)
-    j00, j02 = fx / zs, -fx * tx / (zs * zs)
-    j11, j12 = fy / zs, -fy * ty / (zs * zs)
-    for k in range(3):
-        t0[k] = j00 * view[0, k] + j02 * view[2, k]
-        t1[k] = j11 * view[1, k] + j12 * view[2, k]
+    _jacobian_view(view, fx, fy, zs, tx, ty, t0, t1)
     qw, qx, qy, qz = quats[g, 0], quats[g, 1], quats[g, 2], quats[g, 3]
     qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     r = _rotmat(qw / qn, qx / qn, qy / qn, qz / qn)
@@ -267,11 +273,7 @@ def _backward_one(
     limy = loy if uy < loy else hiy
     tx = zs * min(max(ux, lox), hix)
     ty = zs * min(max(uy, loy), hiy)
-    j00, j02 = fx / zs, -fx * tx / (zs * zs)
-    j11, j12 = fy / zs, -fy * ty / (zs * zs)
-    for k in range(3):
-        t0[k] = j00 * view[0, k] + j02 * view[2, k]
-        t1[k] = j11 * view[1, k] + j12 * view[2, k]
+    _jacobian_view(view, fx, fy, zs, tx, ty, t0, t1)
     qw, qx, qy, qz = quats[g, 0], quats[g, 1], quats[g, 2], quats[g, 3]
     qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     w_, x_, y_, z_ = qw / qn, qx / qn, qy / qn, qz / qn
