@@ -380,6 +380,7 @@ def run_sfm(
             tracks=_unmasked(sel.tracks, keys, used) if use_tracks else None,
             track_rows=list(keys) if use_tracks else None,
             video=True,
+            **colmap,
         )
     for _ in it:
         pass
