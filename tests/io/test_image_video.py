@@ -24,6 +24,20 @@ def test_image_round_trip_png(tmp_path):
     assert gray.shape == (6, 5)
 
 
+def test_decode_image_file_gives_opencv_pixels_and_names_the_file_kind(tmp_path):
+    from motion4d.io.image import decode_image_file
+
+    img = (np.arange(4 * 5 * 3).reshape(4, 5, 3) * 4).astype(np.uint8)
+    write_image(tmp_path / "a.png", img)
+    raw = decode_image_file(tmp_path / "a.png")
+    assert raw.dtype == np.uint8 and np.array_equal(raw[..., ::-1], img)  # BGR, lossless
+    with pytest.raises(FileNotFoundError, match="no such label map"):
+        decode_image_file(tmp_path / "missing.png", "label map")
+    (tmp_path / "empty.png").write_bytes(b"")
+    with pytest.raises(ValueError, match="is empty"):
+        decode_image_file(tmp_path / "empty.png")
+
+
 def test_read_image_errors(tmp_path):
     with pytest.raises(FileNotFoundError):
         read_image(tmp_path / "missing.png")

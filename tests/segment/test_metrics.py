@@ -54,3 +54,19 @@ def test_error_invariant_to_renaming_and_bounded(labels, perm):
     e = misclassification_error(t, q)
     assert 0.0 <= e <= 1.0
     assert e == pytest.approx(misclassification_error(t, np.array(perm)[q]))
+
+
+def test_check_label_pair_shapes_types_and_messages():
+    from motion4d.segment.metrics import check_label_pair
+
+    t, p = check_label_pair(np.array([0, 1], np.int8), np.array([True, False]))
+    assert t.dtype == p.dtype == np.int64 and p.tolist() == [1, 0]
+    maps = {"ndims": (2, 3), "shape": "(H, W) or (T, H, W)"}
+    t, p = check_label_pair(np.zeros((2, 3, 4), int), np.ones((2, 3, 4), int), **maps)
+    assert t.shape == (2, 3, 4) and (p == 1).all()
+    with pytest.raises(ValueError, match=r"labels_true must have shape \(N,\); got \(2, 2\)"):
+        check_label_pair(np.zeros((2, 2), int), np.zeros((2, 2), int))
+    with pytest.raises(ValueError, match=r"labels_pred must have shape \(H, W\) or"):
+        check_label_pair(np.zeros((2, 2), int), np.zeros(4, int), **maps)
+    with pytest.raises(TypeError, match="labels_pred must hold integer labels"):
+        check_label_pair(np.zeros(3, int), np.zeros(3))
