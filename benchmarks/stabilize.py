@@ -4,9 +4,10 @@ Peers, in the same run on the same clips: ffmpeg's ``deshake`` filter through Py
 ``av.filter.Graph``, OpenCV's trajectory-smoothing recipe (goodFeaturesToTrack + LK +
 estimateAffinePartial2D + moving average of the trajectory, radius 50, 4 % zoom to hide
 borders), vidgear's ``Stabilizer`` (defaults; flushed by repeating the last frame, since it
-lags 25 frames and would otherwise drop the end of the clip) and ``vidstab`` (run in a side
-environment with ``opencv-contrib-python-headless<5``, given by ``--vidstab-python``;
-reported as not run when it is missing). Every output is scored by
+lags 25 frames and would otherwise drop the end of the clip; in this environment or in the
+side environment given by ``--vidgear-python``) and ``vidstab`` (run in a side environment
+with ``opencv-contrib-python-headless<5``, given by ``--vidstab-python``). A peer that
+cannot run is reported as not run. Every output is scored by
 `motion4d.apps.evaluate_stabilization` (definitions in its module docstring).
 
 Also measured: motion4d's smoothing + warping speed given the motion (frames in memory,
@@ -100,35 +101,53 @@ def run_opencv_recipe(src: Path, dst: Path, radius: int = 50) -> int:
     return len(frames)
 
 
-def run_vidgear(src: Path, dst: Path, radius: int = 25) -> int:
-    """Run the vidgear Stabilizer (defaults), flushed: it lags `radius` frames, no flush.
+# vidgear's Stabilizer (defaults) on the clip's frames, read and written in the same
+# environment as vidgear (OpenCV < 5 in a side environment when the project's has none):
+# it lags `radius` frames and has no flush, so the last frame is pushed `radius` more times
+# (a camera at rest after the clip) and the outputs beyond the input's length are dropped.
+# Frames go out as one raw uint8 array (N, H, W, 3), RGB, so no second lossy encoding.
+VIDGEAR_SCRIPT = """
+import sys
+import cv2
+import numpy as np
+from vidgear.gears.stabilizer import Stabilizer
 
-    The last frame is pushed `radius` more times (a camera at rest after the clip) so
-    that every input frame comes out; the outputs beyond the input's length are dropped.
-    """
-    import cv2
-    from vidgear.gears.stabilizer import Stabilizer as VgStabilizer
+src, dst, radius = sys.argv[1], sys.argv[2], int(sys.argv[3])
+cap = cv2.VideoCapture(src)
+frames = []
+while True:
+    ok, frame = cap.read()
+    if not ok:
+        break
+    frames.append(frame)
+stab = Stabilizer(smoothing_radius=radius)
+out = []
+for frame in frames + [frames[-1]] * radius:
+    res = stab.stabilize(frame)
+    if res is not None and len(out) < len(frames):
+        out.append(cv2.cvtColor(res, cv2.COLOR_BGR2RGB))
+stab.clean()
+np.save(dst, np.stack(out))
+"""
 
-    stab = VgStabilizer(smoothing_radius=radius)
-    count = 0
-    n_in = sum(1 for _ in VideoReader(src))
-    last = None
+
+def run_vidgear(src: Path, dst: Path, python: str | None, radius: int = 25) -> int:
+    """Run the vidgear Stabilizer (defaults, flushed) in `python`, written to `dst`."""
+    if not python or not Path(python).exists():
+        raise RuntimeError("no environment with vidgear (--vidgear-python)")
+    raw = dst.with_suffix(".npy")
+    subprocess.run(
+        [python, "-c", VIDGEAR_SCRIPT, str(src), str(raw), str(radius)],
+        check=True,
+        capture_output=True,
+        timeout=1800,
+    )
+    frames = np.load(raw, mmap_mode="r")
     with VideoWriter(dst, fps=VideoReader(src).fps) as writer:
-
-        def push(frame):
-            nonlocal count
-            out = stab.stabilize(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
-            if out is not None and count < n_in:
-                writer.write(cv2.cvtColor(out, cv2.COLOR_BGR2RGB))
-                count += 1
-
-        for frame in VideoReader(src):
-            push(frame)
-            last = frame
-        for _ in range(radius):
-            push(last)
-    stab.clean()
-    return count
+        for frame in frames:
+            writer.write(np.ascontiguousarray(frame))
+    raw.unlink()
+    return len(frames)
 
 
 # vidstab ends with cv2.destroyAllWindows(), which headless OpenCV builds do not have
@@ -189,6 +208,11 @@ def main() -> None:
     ap.add_argument("--data", type=Path, default=Path("../shared/data"))
     ap.add_argument("--frames", type=int, default=None, help="first N frames of each clip")
     ap.add_argument("--vidstab-python", default="/tmp/vidstab_venv/bin/python")
+    ap.add_argument(
+        "--vidgear-python",
+        default=sys.executable,
+        help="Python of an environment with vidgear (this one by default)",
+    )
     ap.add_argument("--stride", type=int, default=3)
     ap.add_argument(
         "--clips", default="synthetic,shaky_walk.mp4,realshort.mp4", help="comma-separated"
@@ -226,7 +250,7 @@ def main() -> None:
         "motion4d l1, crop 0.9": lambda s, d: stabilize_video(s, d, border="crop", crop_ratio=0.9),
         "ffmpeg deshake (PyAV)": run_deshake,
         "OpenCV recipe (r=50)": run_opencv_recipe,
-        "vidgear Stabilizer": run_vidgear,
+        "vidgear Stabilizer": lambda s, d: run_vidgear(s, d, args.vidgear_python),
         "vidstab (opencv<5 venv)": lambda s, d: run_vidstab(s, d, args.vidstab_python),
     }
     print(
