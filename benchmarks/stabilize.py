@@ -1,4 +1,4 @@
-"""Video stabilization: motion4d (L1-optimal and Gaussian paths) against the usual tools.
+"""Video stabilization: motion4d (Gaussian and L1-optimal paths) against the usual tools.
 
 Peers, in the same run on the same clips: ffmpeg's ``deshake`` filter through PyAV's
 ``av.filter.Graph``, OpenCV's trajectory-smoothing recipe (goodFeaturesToTrack + LK +
@@ -245,9 +245,17 @@ def main() -> None:
     peers = {
         "input (no stabilization)": None,
         "ideal (jitter-free render, synthetic only)": ideal,
-        "motion4d l1, fill (default)": lambda s, d: stabilize_video(s, d),
-        "motion4d gaussian, fill": lambda s, d: stabilize_video(s, d, smoothing="gaussian"),
-        "motion4d l1, crop 0.9": lambda s, d: stabilize_video(s, d, border="crop", crop_ratio=0.9),
+        "motion4d gaussian affine, fill (default)": lambda s, d: stabilize_video(s, d),
+        "motion4d gaussian similarity, fill": lambda s, d: stabilize_video(
+            s, d, model="similarity"
+        ),
+        "motion4d l1 similarity, fill (default before)": lambda s, d: stabilize_video(
+            s, d, smoothing="l1", model="similarity"
+        ),
+        "motion4d l1 affine, fill": lambda s, d: stabilize_video(s, d, smoothing="l1"),
+        "motion4d l1 similarity, crop 0.9": lambda s, d: stabilize_video(
+            s, d, smoothing="l1", model="similarity", border="crop", crop_ratio=0.9
+        ),
         "ffmpeg deshake (PyAV)": run_deshake,
         "OpenCV recipe (r=50)": run_opencv_recipe,
         "vidgear Stabilizer": lambda s, d: run_vidgear(s, d, args.vidgear_python),

@@ -117,3 +117,38 @@ def test_fill_border_comes_from_the_scene(smoothing):
         errors.append(np.abs(diff)[outside].ravel())
     assert border > 100  # the test has borders to fill
     assert np.mean(np.concatenate(errors)) < 3.0  # (filled from the current frame: 11 to 13)
+
+
+@pytest.mark.parametrize(("jitter", "seed"), [(0.7, 0), (1.0, 0), (0.7, 1), (1.0, 1)])
+def test_default_output_is_more_stable_than_a_short_panning_input(tmp_path, jitter, seed):
+    """Short clips (36 frames) with a steady pan: the default beats the input's score.
+
+    Estimated motion, default options, scored by `evaluate_stabilization` (Liu et al.
+    2013 stability). The L1 path (the default before issue 15's follow-up) cancels most
+    of the pan inside its crop margin; on the near-static path left, the residual wobble
+    dominates the low-frequency ratio: 0.886 against the input's 0.896 at jitter 1,
+    seed 1. The Gaussian path keeps the pan, and its low-pass response can only raise
+    the low-frequency share.
+    """
+    from motion4d.apps import evaluate_stabilization, stabilize_video
+    from motion4d.io import VideoWriter
+
+    v = make_shaky_video(
+        height=120,
+        width=160,
+        num_frames=36,
+        shift_jitter=jitter,
+        rotation_jitter=0.2,
+        pan=(0.5, 2.0 if jitter < 1 else 1.5),
+        rng=seed,
+    )
+    src, out = tmp_path / "in.mp4", tmp_path / "out.mp4"
+    with VideoWriter(src, fps=30, crf=12) as writer:
+        for frame in v:
+            writer.write(frame)
+    assert stabilize_video(src, out) == v.num_frames
+    before = evaluate_stabilization(src, src, stride=6)
+    after = evaluate_stabilization(src, out, stride=6)
+    assert after.stability > before.stability
+    assert after.acceleration_translation < 0.5 * before.acceleration_translation
+    assert after.cropping_area >= 0.8 and after.distortion >= 0.9

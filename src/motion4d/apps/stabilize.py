@@ -4,8 +4,8 @@ The camera path comes from KLT tracks (`motion4d.track.KLTTracker`): for every p
 consecutive frames the motion ``F_t`` (frame t to frame t-1) is fitted to the tracked
 points by LO-RANSAC (`motion4d.geometry.lo_ransac`) with a similarity, affine or
 homography model, so points on independently moving objects are rejected as outliers.
-The path is smoothed by a Gaussian filter or by the L1-optimal camera path of
-Grundmann, Kwatra and Essa [1]_ (`motion4d.apps.camera_path`), and each frame is warped
+The path is smoothed by a Gaussian filter (the default) or by the L1-optimal camera path
+of Grundmann, Kwatra and Essa [1]_ (`motion4d.apps.camera_path`), and each frame is warped
 by its update transform ``B_t``. Borders are either warped in full and filled by
 mosaicing (the full-frame idea of Matsushita et al. [2]_ without their motion
 inpainting): from the nearest of the next held input frames that sees the pixel, warped
@@ -62,21 +62,21 @@ __all__ = [
 ]
 
 MOTION_MODELS = Registry("stabilization motion model")
-MOTION_MODELS.register(
-    "similarity", "similarity", summary="4 dof: translation, rotation, zoom (the default)"
-)
-MOTION_MODELS.register("affine", "affine", summary="6 dof affine inter-frame motion")
+MOTION_MODELS.register("affine", "affine", summary="6 dof affine inter-frame motion (the default)")
+MOTION_MODELS.register("similarity", "similarity", summary="4 dof: translation, rotation, zoom")
 MOTION_MODELS.register(
     "homography", "homography", summary="8 dof; the L1 path uses its affine part"
 )
 
 SMOOTHING = Registry("smoothing method")
 SMOOTHING.register(
+    "gaussian", "gaussian", summary="Gaussian low-pass of the camera path (the default)"
+)
+SMOOTHING.register(
     "l1",
     "l1",
     summary="L1-optimal camera path (Grundmann, Kwatra & Essa 2011), LP with HiGHS",
 )
-SMOOTHING.register("gaussian", "gaussian", summary="Gaussian low-pass of the camera path")
 
 BORDER_MODES = ("fill", "crop")
 _FILL_FRAMES = 8  # held input frames searched for a fill-mode border, nearest first
@@ -88,10 +88,21 @@ class StabilizeParams:
 
     Parameters
     ----------
-    model : {"similarity", "affine", "homography"}, default "similarity"
-        Inter-frame motion model fitted by LO-RANSAC.
-    smoothing : {"l1", "gaussian"}, default "l1"
-        Path smoother.
+    model : {"affine", "similarity", "homography"}, default "affine"
+        Inter-frame motion model fitted by LO-RANSAC. Handheld footage moves by more
+        than a similarity between frames (rolling-shutter skew, perspective); the shear
+        a similarity leaves in the path stays in the output as wobble (issue 15: the
+        output's path acceleration on realshort 0.66 px/frame^2 with a similarity, 0.27
+        with an affine model, Gaussian path).
+    smoothing : {"gaussian", "l1"}, default "gaussian"
+        Path smoother. The Gaussian low-pass keeps the intended camera motion (pans,
+        tilts) and removes the shake: the output path's spectrum is the input's times
+        the filter's response, which decreases with frequency, so the share of low
+        frequencies can only grow. The L1-optimal path prefers a static camera and
+        spends its crop margin on cancelling slow intended motion; on short clips the
+        near-static path it leaves is then dominated by the residual wobble of the
+        motion estimates (on the real 36-frame clip realshort its stability score fell
+        below the input's, issue 15).
     crop_ratio : float, default 0.8
         Side of the centred crop window over the frame side. With ``border="crop"`` the
         window is the output (0.9 keeps 81 % of the area); with ``"fill"`` it is the part
@@ -119,8 +130,8 @@ class StabilizeParams:
         RANSAC seed.
     """
 
-    model: str = "similarity"
-    smoothing: str = "l1"
+    model: str = "affine"
+    smoothing: str = "gaussian"
     crop_ratio: float = 0.8
     border: str = "fill"
     sigma: float = 15.0

@@ -18,9 +18,11 @@ def stabilize_command(
     ] = None,
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Output .mp4.")] = None,
     method: Annotated[
-        str, typer.Option("--method", "-m", help="Motion model: similarity, affine, homography.")
-    ] = "similarity",
-    smoothing: Annotated[str, typer.Option("--smoothing", help="l1 or gaussian.")] = "l1",
+        str, typer.Option("--method", "-m", help="Motion model: affine, similarity, homography.")
+    ] = "affine",
+    smoothing: Annotated[
+        str, typer.Option("--smoothing", help="gaussian (default) or l1.")
+    ] = "gaussian",
     crop_ratio: Annotated[
         float, typer.Option("--crop-ratio", help="Crop window side over the frame side.")
     ] = 0.8,
@@ -31,7 +33,7 @@ def stabilize_command(
         bool, typer.Option("--list-methods", help="Print motion models and smoothers.")
     ] = False,
 ) -> None:
-    """Stabilize a shaky video (KLT camera path, L1-optimal or Gaussian smoothing)."""
+    """Stabilize a shaky video (KLT camera path, Gaussian or L1-optimal smoothing)."""
     from motion4d.apps import MOTION_MODELS, SMOOTHING, StabilizeParams, stabilize_video
     from motion4d.io import VideoReader, check_output_path
 
