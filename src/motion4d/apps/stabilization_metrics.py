@@ -26,7 +26,9 @@ Definitions (the literature's implementations disagree, so they are exact here):
   then the translation entries of the normalised path mean nothing. Its
   translation signal is ``|(P_t[0, 2], P_t[1, 2])|`` and its rotation signal
   ``atan2(P_t[1, 0], P_t[0, 0])`` (the angle of the linear part; DIFRINT's released code
-  read the wrong entry). For each signal of n samples the energy of the 2nd to 6th
+  read the wrong entry; it also chains ``P_t = P_{t-1} G'_t`` with G'_t mapping frame
+  t-1 to t, the reverse order of composition, which agrees with ``P_t = A_t P_{t-1}``
+  for pure translations only). For each signal of n samples the energy of the 2nd to 6th
   Fourier components (k = 1 .. 5) is divided by the energy of the components
   k = 1 .. floor((n - 1) / 2), i.e. all but the DC term and, for even n, the Nyquist
   term (exactly the evaluation code most papers share: DFT, DC deleted, first half
