@@ -133,15 +133,9 @@ def test_default_output_is_more_stable_than_a_short_panning_input(tmp_path, jitt
     from motion4d.apps import evaluate_stabilization, stabilize_video
     from motion4d.io import VideoWriter
 
-    v = make_shaky_video(
-        height=120,
-        width=160,
-        num_frames=36,
-        shift_jitter=jitter,
-        rotation_jitter=0.2,
-        pan=(0.5, 2.0 if jitter < 1 else 1.5),
-        rng=seed,
-    )
+    pan = (0.5, 2.0 if jitter < 1 else 1.5)  # a tilt of 54 to 72 px over the clip
+    size = {"height": 120, "width": 160, "num_frames": 36}
+    v = make_shaky_video(**size, shift_jitter=jitter, rotation_jitter=0.2, pan=pan, rng=seed)
     src, out = tmp_path / "in.mp4", tmp_path / "out.mp4"
     with VideoWriter(src, fps=30, crf=12) as writer:
         for frame in v:

@@ -252,6 +252,42 @@ def _warp_valid(frame: np.ndarray, warp: np.ndarray) -> tuple[np.ndarray, np.nda
     return out, do(np.full((h, w), 255, np.uint8), cv2.INTER_NEAREST) > 0
 
 
+def _sample_at(
+    image: np.ndarray, warp: np.ndarray, xs: np.ndarray, ys: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which output pixels (xs, ys) `image` sees through `warp`, and its samples there.
+
+    Returns the mask of pixels whose source ``warp @ [x, y, 1]`` falls inside `image`
+    (the nearest pixel exists, as for `_warp_valid`) and their bilinear samples, (K, 3).
+    Only the K pixels inside are resampled, so the cost is that of the hole, not of
+    the frame.
+    """
+    import cv2
+
+    m = np.asarray(warp, dtype=np.float64)
+    z = m[2, 0] * xs + m[2, 1] * ys + m[2, 2]
+    u = (m[0, 0] * xs + m[0, 1] * ys + m[0, 2]) / z
+    v = (m[1, 0] * xs + m[1, 1] * ys + m[1, 2]) / z
+    h, w = image.shape[:2]
+    inside = (u >= -0.5) & (u < w - 0.5) & (v >= -0.5) & (v < h - 0.5)
+    k = int(inside.sum())
+    if k == 0:
+        return inside, np.empty((0, 3), np.uint8)
+    # remap takes 2-D maps with sides below 2^15: the K points as rows of 1024
+    cols = 1024
+    rows = -(-k // cols)
+    maps = np.zeros((2, rows * cols), np.float32)
+    maps[0, :k], maps[1, :k] = u[inside], v[inside]
+    out = cv2.remap(
+        image,
+        maps[0].reshape(rows, cols),
+        maps[1].reshape(rows, cols),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
+    return inside, out.reshape(rows * cols, -1)[:k]
+
+
 def warp_frame(
     frame: np.ndarray,
     warp: np.ndarray,
@@ -281,16 +317,15 @@ def warp_frame(
     out, valid = _warp_valid(frame, warp)
     if fill_from is None and not neighbours:
         return out
-    hole = ~valid
+    ys, xs = np.nonzero(~valid)
     for other, w in neighbours:
-        if not hole.any():
+        if not len(xs):
             break
-        img, seen = _warp_valid(other, w)
-        take = hole & seen
-        out[take] = img[take]
-        hole &= ~take
+        seen, values = _sample_at(other, w, xs.astype(np.float64), ys.astype(np.float64))
+        out[ys[seen], xs[seen]] = values
+        ys, xs = ys[~seen], xs[~seen]
     if fill_from is not None:
-        out[hole] = fill_from[hole]
+        out[ys, xs] = fill_from[ys, xs]
     return out
 
 
