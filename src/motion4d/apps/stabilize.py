@@ -92,7 +92,7 @@ class StabilizeParams:
         Inter-frame motion model fitted by LO-RANSAC. Handheld footage moves by more
         than a similarity between frames (rolling-shutter skew, perspective); the shear
         a similarity leaves in the path stays in the output as wobble (issue 15: the
-        output's path acceleration on realshort 0.66 px/frame^2 with a similarity, 0.27
+        output's path acceleration on realshort 0.69 px/frame^2 with a similarity, 0.25
         with an affine model, Gaussian path).
     smoothing : {"gaussian", "l1"}, default "gaussian"
         Path smoother. The Gaussian low-pass keeps the intended camera motion (pans,
