@@ -4,8 +4,8 @@ The camera path comes from KLT tracks (`motion4d.track.KLTTracker`): for every p
 consecutive frames the motion ``F_t`` (frame t to frame t-1) is fitted to the tracked
 points by LO-RANSAC (`motion4d.geometry.lo_ransac`) with a similarity, affine or
 homography model, so points on independently moving objects are rejected as outliers.
-The path is smoothed by a Gaussian filter or by the L1-optimal camera path of
-Grundmann, Kwatra and Essa [1]_ (`motion4d.apps.camera_path`), and each frame is warped
+The path is smoothed by a Gaussian filter (the default) or by the L1-optimal camera path
+of Grundmann, Kwatra and Essa [1]_ (`motion4d.apps.camera_path`), and each frame is warped
 by its update transform ``B_t``. Borders are either warped in full and filled by
 mosaicing (the full-frame idea of Matsushita et al. [2]_ without their motion
 inpainting): from the nearest of the next held input frames that sees the pixel, warped
@@ -62,21 +62,21 @@ __all__ = [
 ]
 
 MOTION_MODELS = Registry("stabilization motion model")
-MOTION_MODELS.register(
-    "similarity", "similarity", summary="4 dof: translation, rotation, zoom (the default)"
-)
-MOTION_MODELS.register("affine", "affine", summary="6 dof affine inter-frame motion")
+MOTION_MODELS.register("affine", "affine", summary="6 dof affine inter-frame motion (the default)")
+MOTION_MODELS.register("similarity", "similarity", summary="4 dof: translation, rotation, zoom")
 MOTION_MODELS.register(
     "homography", "homography", summary="8 dof; the L1 path uses its affine part"
 )
 
 SMOOTHING = Registry("smoothing method")
 SMOOTHING.register(
+    "gaussian", "gaussian", summary="Gaussian low-pass of the camera path (the default)"
+)
+SMOOTHING.register(
     "l1",
     "l1",
     summary="L1-optimal camera path (Grundmann, Kwatra & Essa 2011), LP with HiGHS",
 )
-SMOOTHING.register("gaussian", "gaussian", summary="Gaussian low-pass of the camera path")
 
 BORDER_MODES = ("fill", "crop")
 _FILL_FRAMES = 8  # held input frames searched for a fill-mode border, nearest first
@@ -88,10 +88,21 @@ class StabilizeParams:
 
     Parameters
     ----------
-    model : {"similarity", "affine", "homography"}, default "similarity"
-        Inter-frame motion model fitted by LO-RANSAC.
-    smoothing : {"l1", "gaussian"}, default "l1"
-        Path smoother.
+    model : {"affine", "similarity", "homography"}, default "affine"
+        Inter-frame motion model fitted by LO-RANSAC. Handheld footage moves by more
+        than a similarity between frames (rolling-shutter skew, perspective); the shear
+        a similarity leaves in the path stays in the output as wobble (issue 15: the
+        output's path acceleration on realshort 0.69 px/frame^2 with a similarity, 0.25
+        with an affine model, Gaussian path).
+    smoothing : {"gaussian", "l1"}, default "gaussian"
+        Path smoother. The Gaussian low-pass keeps the intended camera motion (pans,
+        tilts) and removes the shake: the output path's spectrum is the input's times
+        the filter's response, which decreases with frequency, so the share of low
+        frequencies can only grow. The L1-optimal path prefers a static camera and
+        spends its crop margin on cancelling slow intended motion; on short clips the
+        near-static path it leaves is then dominated by the residual wobble of the
+        motion estimates (on the real 36-frame clip realshort its stability score fell
+        below the input's, issue 15).
     crop_ratio : float, default 0.8
         Side of the centred crop window over the frame side. With ``border="crop"`` the
         window is the output (0.9 keeps 81 % of the area); with ``"fill"`` it is the part
@@ -119,8 +130,8 @@ class StabilizeParams:
         RANSAC seed.
     """
 
-    model: str = "similarity"
-    smoothing: str = "l1"
+    model: str = "affine"
+    smoothing: str = "gaussian"
     crop_ratio: float = 0.8
     border: str = "fill"
     sigma: float = 15.0
@@ -241,6 +252,42 @@ def _warp_valid(frame: np.ndarray, warp: np.ndarray) -> tuple[np.ndarray, np.nda
     return out, do(np.full((h, w), 255, np.uint8), cv2.INTER_NEAREST) > 0
 
 
+def _sample_at(
+    image: np.ndarray, warp: np.ndarray, xs: np.ndarray, ys: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which output pixels (xs, ys) `image` sees through `warp`, and its samples there.
+
+    Returns the mask of pixels whose source ``warp @ [x, y, 1]`` falls inside `image`
+    (the nearest pixel exists, as for `_warp_valid`) and their bilinear samples, (K, 3).
+    Only the K pixels inside are resampled, so the cost is that of the hole, not of
+    the frame.
+    """
+    import cv2
+
+    m = np.asarray(warp, dtype=np.float64)
+    z = m[2, 0] * xs + m[2, 1] * ys + m[2, 2]
+    u = (m[0, 0] * xs + m[0, 1] * ys + m[0, 2]) / z
+    v = (m[1, 0] * xs + m[1, 1] * ys + m[1, 2]) / z
+    h, w = image.shape[:2]
+    inside = (u >= -0.5) & (u < w - 0.5) & (v >= -0.5) & (v < h - 0.5)
+    k = int(inside.sum())
+    if k == 0:
+        return inside, np.empty((0, 3), np.uint8)
+    # remap takes 2-D maps with sides below 2^15: the K points as rows of 1024
+    cols = 1024
+    rows = -(-k // cols)
+    maps = np.zeros((2, rows * cols), np.float32)
+    maps[0, :k], maps[1, :k] = u[inside], v[inside]
+    out = cv2.remap(
+        image,
+        maps[0].reshape(rows, cols),
+        maps[1].reshape(rows, cols),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
+    return inside, out.reshape(rows * cols, -1)[:k]
+
+
 def warp_frame(
     frame: np.ndarray,
     warp: np.ndarray,
@@ -270,16 +317,15 @@ def warp_frame(
     out, valid = _warp_valid(frame, warp)
     if fill_from is None and not neighbours:
         return out
-    hole = ~valid
+    ys, xs = np.nonzero(~valid)
     for other, w in neighbours:
-        if not hole.any():
+        if not len(xs):
             break
-        img, seen = _warp_valid(other, w)
-        take = hole & seen
-        out[take] = img[take]
-        hole &= ~take
+        seen, values = _sample_at(other, w, xs.astype(np.float64), ys.astype(np.float64))
+        out[ys[seen], xs[seen]] = values
+        ys, xs = ys[~seen], xs[~seen]
     if fill_from is not None:
-        out[hole] = fill_from[hole]
+        out[ys, xs] = fill_from[ys, xs]
     return out
 
 
