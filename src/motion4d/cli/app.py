@@ -64,6 +64,18 @@ def fail(message: str) -> None:
     raise UserError(message)
 
 
+def require_output(output: Path | str | None) -> None:
+    """Raise `UserError` when the command's ``-o / --output`` was not given."""
+    if output is None:
+        raise UserError("missing option -o / --output")
+
+
+def require_video(video: str | None) -> None:
+    """Raise `UserError` when the command's video argument was not given."""
+    if video is None:
+        raise UserError("give a video file, an image folder or a glob pattern")
+
+
 def check_output_dir(path: Path) -> Path:
     """Check that `path` can become an output directory (it or its parent exists).
 

@@ -7,7 +7,14 @@ from typing import Annotated
 
 import typer
 
-from motion4d.cli.app import UserError, app, print_methods, progress_iter
+from motion4d.cli.app import (
+    UserError,
+    app,
+    print_methods,
+    progress_iter,
+    require_output,
+    require_video,
+)
 
 
 @app.command("compress")
@@ -44,10 +51,8 @@ def compress_command(
         print_methods(PREDICTIONS)
         return
     PREDICTIONS.get(mode)
-    if video is None:
-        raise UserError("give a video file, an image folder or a glob pattern")
-    if output is None:
-        raise UserError("missing option -o / --output")
+    require_video(video)
+    require_output(output)
     reader = VideoReader(video)
     result = compress_video(
         reader,
@@ -78,8 +83,7 @@ def decompress_command(
     from motion4d.apps.compress import decompress_video, read_codec_header
     from motion4d.io import VideoWriter
 
-    if output is None:
-        raise UserError("missing option -o / --output")
+    require_output(output)
     if not compressed.is_file():
         raise UserError(f"no such file: {str(compressed)!r}")
     header = read_codec_header(compressed)

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from motion4d.cli.app import UserError, app, progress_iter
+from motion4d.cli.app import UserError, app, progress_iter, require_output
 
 _UNLABELLED_PNG = 255
 
@@ -61,8 +61,7 @@ def describe_command(
 
     if source is None:
         raise UserError("give a video, or a motion4d segment output folder with --video")
-    if output is None:
-        raise UserError("missing option -o / --output")
+    require_output(output)
     if Path(output).suffix.lower() not in (".json", ".xml"):
         raise UserError(f"output must end in .json or .xml; got {str(output)!r}")
     labels = None

@@ -18,6 +18,7 @@ from motion4d.cli.app import (
     open_video,
     print_methods,
     progress_iter,
+    require_output,
 )
 
 _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp"}
@@ -111,8 +112,7 @@ def flow_command(
     name = _method_or_fail(method)
     if not inputs:
         raise UserError("give two images, or one video, image folder or glob pattern")
-    if output is None:
-        raise UserError("missing option -o / --output")
+    require_output(output)
     if len(inputs) == 2:
         if start or frames is not None:
             raise UserError("--start / --frames are for video mode (one VIDEO input)")

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from motion4d.cli.app import UserError, app, console, progress_iter
+from motion4d.cli.app import UserError, app, console, progress_iter, require_output
 
 
 @app.command("synth-scene")
@@ -36,8 +36,7 @@ def synth_scene(
         for name, text in SCENES.items():
             console.print(f"{name}: {text}", highlight=False)
         return
-    if output is None:
-        raise UserError("missing option -o / --output")
+    require_output(output)
     if output.exists() and (not output.is_dir() or any(output.iterdir())):
         raise UserError(f"output folder {str(output)!r} exists and is not empty")
     sc = make_dynamic_scene(

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from motion4d.cli.app import UserError, app, progress_iter
+from motion4d.cli.app import UserError, app, progress_iter, require_output
 
 
 @app.command("remove")
@@ -31,8 +31,7 @@ def remove_command(
     from motion4d.apps import remove_object
     from motion4d.io import VideoReader, check_output_path
 
-    if output is None:
-        raise UserError("missing option -o / --output")
+    require_output(output)
     check_output_path(output, "output")
     if output.suffix.lower() != ".mp4":
         raise UserError(f"output must be an .mp4 path; got {str(output)!r}")

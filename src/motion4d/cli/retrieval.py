@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from motion4d.cli.app import UserError, app, progress_iter
+from motion4d.cli.app import UserError, app, progress_iter, require_output, require_video
 
 
 def _parse_box(text: str) -> tuple[float, float, float, float]:
@@ -38,10 +38,8 @@ def index_command(
     from motion4d.apps.retrieval import build_index, save_index
     from motion4d.io import VideoReader
 
-    if video is None:
-        raise UserError("give a video file, an image folder or a glob pattern")
-    if output is None:
-        raise UserError("missing option -o / --output")
+    require_video(video)
+    require_output(output)
     reader = VideoReader(video)
     index = build_index(
         reader,

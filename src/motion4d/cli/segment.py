@@ -21,6 +21,8 @@ from motion4d.cli.app import (
     open_video,
     print_methods,
     progress_iter,
+    require_output,
+    require_video,
 )
 
 
@@ -114,10 +116,8 @@ def segment_command(
         from motion4d.flow import METHODS
 
         METHODS.resolve(flow_method)
-    if video is None:
-        raise UserError("give a video file, an image folder or a glob pattern")
-    if output is None:
-        raise UserError("missing option -o / --output")
+    require_video(video)
+    require_output(output)
     check_output_dir(output)
     if layers is not None and layers < 1:
         raise UserError(f"--layers must be >= 1; got {layers}")

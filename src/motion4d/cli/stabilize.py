@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from motion4d.cli.app import UserError, app, print_methods, progress_iter
+from motion4d.cli.app import UserError, app, print_methods, progress_iter, require_output
 
 
 @app.command("stabilize")
@@ -43,8 +43,7 @@ def stabilize_command(
         return
     if video is None:
         raise UserError("give a video file, image folder or glob pattern")
-    if output is None:
-        raise UserError("missing option -o / --output")
+    require_output(output)
     check_output_path(output, "output")
     if output.suffix.lower() != ".mp4":
         raise UserError(f"output must be an .mp4 path; got {str(output)!r}")

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from motion4d.cli.app import ListMethodsOption, UserError, app, print_methods
+from motion4d.cli.app import ListMethodsOption, UserError, app, print_methods, require_output
 
 
 @app.command("stereo")
@@ -33,8 +33,7 @@ def stereo_command(
     name = STEREO_METHODS.resolve(method)
     if left is None or right is None:
         raise UserError("give two images: LEFT RIGHT")
-    if output is None:
-        raise UserError("missing option -o / --output")
+    require_output(output)
     from motion4d.io import check_output_path, read_image, write_pfm
 
     check_output_path(output, "output")

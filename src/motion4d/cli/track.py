@@ -17,6 +17,7 @@ from motion4d.cli.app import (
     open_video,
     print_methods,
     progress_iter,
+    require_output,
 )
 
 
@@ -85,8 +86,7 @@ def track_command(
         return
     if video is None:
         raise UserError("give a video file, image folder or glob pattern")
-    if output is None:
-        raise UserError("missing option -o / --output")
+    require_output(output)
     method = METHODS.resolve(method)
     check_output_path(output, "output")
     if output.suffix.lower() != ".npz":
