@@ -230,3 +230,29 @@ def test_gauss4d_per_time_start_spans_the_sequence(blob_scene):
 def test_dynamic3d_rejects_bad_lr_decay(blob_scene, bad):
     with pytest.raises(ValueError, match="lr_decay"):
         MODELS.get("dynamic3d").function.fit(blob_scene[0], iters=2, lr_decay=bad)
+
+
+def test_gauss4d_temporal_means_move_at_lr_time(blob_scene):
+    # before: the time column shared the positions' Adam group and only its gradient was
+    # rescaled, which Adam's normalisation undoes, so lr_time had no effect (the times
+    # moved at the position rate, 1.6e-4 x extent per step, about 0.02 in 20 steps here)
+    fit = MODELS.get("gauss4d").function.fit
+    start = fit(blob_scene[0], iters=1, init="points", seed=0, lr_time=0.0)
+    t0 = start.params["means"][:, 3].numpy()
+    assert np.allclose(t0, np.repeat(TIMES, len(t0) // len(TIMES)))
+    fast = fit(blob_scene[0], iters=20, init="points", seed=0, lr_time=0.05)
+    moved = np.abs(fast.params["means"][:, 3].numpy() - t0)
+    # Adam moves a consistently pushed parameter about lr per step: up to 20 x 0.05
+    assert moved.max() > 0.3
+
+
+def test_gauss4d_flow_start_tilts_the_start_to_the_scene_flow(blob_scene):
+    # before: every start point was axis-aligned in space-time (velocity 0), and the few
+    # hundred steps had to find each tilt; the blob moves by 0.3 per unit time in x
+    fit = MODELS.get("gauss4d").function.fit
+    model = fit(blob_scene[0], iters=1, init="depth", num_init=600, seed=0)
+    vel = model.slice_at(0.5).velocities.numpy()
+    assert abs(np.median(vel[:, 0]) - 0.3) < 0.06
+    assert np.median(np.abs(vel[:, 1:])) < 0.05
+    still = fit(blob_scene[0], iters=1, init="depth", num_init=600, seed=0, motion_init="none")
+    assert np.abs(still.slice_at(0.5).velocities.numpy()).max() < 0.02

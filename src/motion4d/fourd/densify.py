@@ -26,6 +26,7 @@ References
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -34,7 +35,12 @@ from torch import Tensor
 from motion4d.fourd import densify_ops
 from motion4d.fourd.raster import RenderOutput
 
-__all__ = ["DensifyStrategy"]
+__all__ = ["DensifyStrategy", "step_renders"]
+
+
+def step_renders(out: RenderOutput | Sequence[RenderOutput]) -> list[RenderOutput]:
+    """The renders of one step as a list (a single `RenderOutput` or a sequence)."""
+    return [out] if isinstance(out, RenderOutput) else list(out)
 
 
 @dataclass(frozen=True)
@@ -169,16 +175,19 @@ class DensifyStrategy:
     # -- the hook --------------------------------------------------------------------
 
     @staticmethod
-    def accumulate_gradients(state: dict[str, Tensor], out: RenderOutput) -> None:
+    def accumulate_gradients(
+        state: dict[str, Tensor], out: RenderOutput, scale: float = 1.0
+    ) -> None:
         """Add this step's screen-space mean gradient norm (in pixels) of the visible Gaussians.
 
         3DGS's densification statistic: the gradient of the projected means, scaled from
         normalised device coordinates to pixels, summed in ``state["grad"]`` and counted
-        in ``state["count"]``.
+        in ``state["count"]``. `scale` multiplies the gradient (the number of views of a
+        step whose loss is their mean, so each view counts as if fitted alone).
         """
         m2 = out.projected.means2d
         h, w = out.alpha.shape
-        g = m2.grad.detach() * torch.tensor([w / 2.0, h / 2.0], dtype=m2.dtype)
+        g = m2.grad.detach() * torch.tensor([scale * w / 2.0, scale * h / 2.0], dtype=m2.dtype)
         vis = out.projected.visible
         state["grad"][vis] += torch.linalg.vector_norm(g[vis], dim=-1).float()
         state["count"][vis] += 1
@@ -188,7 +197,7 @@ class DensifyStrategy:
         params: dict[str, Tensor],
         optimizer: torch.optim.Optimizer,
         state: dict[str, Tensor],
-        out: RenderOutput,
+        out: RenderOutput | Sequence[RenderOutput],
         step: int,
         scene_extent: float,
     ) -> None:
@@ -201,20 +210,23 @@ class DensifyStrategy:
         optimizer : torch.optim.Optimizer
         state : dict of Tensor
             From `initialize_state`; updated in place.
-        out : RenderOutput
-            This step's render (its ``projected.means2d`` must have retained its grad).
+        out : RenderOutput or sequence of RenderOutput
+            This step's render(s) (their ``projected.means2d`` must have retained their
+            grad); several when the step's loss is the mean over several views.
         step : int
         scene_extent : float
         """
-        m2 = out.projected.means2d
-        if step < self.stop and m2.grad is not None:
-            self.accumulate_gradients(state, out)
-            h, w = out.alpha.shape
-            vis = out.projected.visible
-            r = out.projected.extents.detach().max(dim=1).values.float() / max(h, w)
+        renders = step_renders(out)
+        for o in renders:
+            if step >= self.stop or o.projected.means2d.grad is None:
+                continue
+            self.accumulate_gradients(state, o, len(renders))
+            h, w = o.alpha.shape
+            vis = o.projected.visible
+            r = o.projected.extents.detach().max(dim=1).values.float() / max(h, w)
             state["radius"][vis] = torch.maximum(state["radius"][vis], r[vis])
             if "depth" in state:
-                z = out.projected.depths.detach().float()[vis]
+                z = o.projected.depths.detach().float()[vis]
                 seen = state["depth"][vis]
                 state["depth"][vis] = torch.where(seen > 0, torch.minimum(seen, z), z)
         if self.refines_at(step):

@@ -89,6 +89,7 @@ def grow(
     split_factor: float = 1.6,
     generator: torch.Generator | None = None,
     rotation: Callable[[dict[str, Tensor], Tensor], Tensor] | None = None,
+    extra_means: str | None = None,
 ) -> None:
     """Clone and split Gaussians ([1]_, section 5.2).
 
@@ -109,6 +110,10 @@ def grow(
         ``rotation(params, idx)`` gives the (M, D, D) rotations of the Gaussians `idx`,
         whose means and scales have D components; default the 3D rotations of ``quats``
         (a 4D model passes its space-time rotation).
+    extra_means : str, optional
+        Name of a leaf holding the trailing components of the means (a 4D model that
+        keeps its temporal means in their own leaf, so that they get their own Adam
+        rate): the split offsets beyond the width of ``means`` are added to it.
     """
     if rotation is None:
         rotation = _quat_rotations
@@ -116,16 +121,19 @@ def grow(
         cidx = clone.nonzero()[:, 0]
         sidx = split.nonzero()[:, 0]
         keep = (~split).nonzero()[:, 0]
+        scales = torch.exp(params["scales"].detach()[sidx]).repeat(2, 1)
+        rot = rotation(params, sidx).repeat(2, 1, 1)
+        z = torch.randn(scales.shape, generator=generator, dtype=scales.dtype)
+        offs = (rot @ (z * scales)[..., None])[..., 0]
+        width = params["means"].shape[1]
         new = {}
         for k, v in params.items():
             v = v.detach()
             parts = [v[keep], v[cidx]]
             if k == "means":
-                scales = torch.exp(params["scales"].detach()[sidx]).repeat(2, 1)
-                rot = rotation(params, sidx).repeat(2, 1, 1)
-                z = torch.randn(scales.shape, generator=generator, dtype=scales.dtype)
-                offs = (rot @ (z * scales)[..., None])[..., 0]
-                parts.append(v[sidx].repeat(2, 1) + offs)
+                parts.append(v[sidx].repeat(2, 1) + offs[:, :width])
+            elif k == extra_means:
+                parts.append(v[sidx].repeat(2, 1) + offs[:, width:])
             elif k == "scales":
                 parts.append(v[sidx].repeat(2, 1) - torch.log(torch.tensor(float(split_factor))))
             else:

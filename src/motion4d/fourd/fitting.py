@@ -72,6 +72,10 @@ class FitConfig:
         None disables adaptive density control.
     seed : int, default 0
         Order of the training views and the split samples.
+    batch : int, default 1
+        Training views rendered per step; the photometric loss is their mean and the
+        density statistics count each view (the authors' release of 4D Gaussian
+        splatting, Yang et al. ICLR 2024, fits D-NeRF scenes with 2).
     """
 
     iters: int = 2000
@@ -87,10 +91,13 @@ class FitConfig:
     raster: RasterConfig = field(default_factory=RasterConfig)
     densify: DensifyStrategy | None = field(default_factory=DensifyStrategy)
     seed: int = 0
+    batch: int = 1
 
     def __post_init__(self) -> None:
         if int(self.iters) != self.iters or self.iters < 1:
             raise ValueError(f"iters must be an integer >= 1; got {self.iters!r}")
+        if int(self.batch) != self.batch or self.batch < 1:
+            raise ValueError(f"batch must be an integer >= 1; got {self.batch!r}")
         bg = tuple(float(v) for v in self.background)
         if len(bg) != 3 or not all(math.isfinite(v) and 0 <= v <= 1 for v in bg):
             raise ValueError(f"background must be 3 values in [0, 1]; got {self.background!r}")
@@ -177,7 +184,8 @@ def run_fit(
         Adam parameter groups; a group named ``"means"`` gets the exponential decay.
         Their ``params`` entries must be the tensors of `params` (or other leaves).
     num_views : int
-        Training views, visited in a fresh random order every epoch.
+        Training views, visited in a fresh random order every epoch, ``cfg.batch`` per
+        step.
     render_view : callable
         ``render_view(i) -> (RenderOutput, target image (H, W, 3))`` reading `params`.
     cfg : FitConfig
@@ -203,12 +211,17 @@ def run_fit(
     decay = (cfg.lr_means_final / cfg.lr_means) ** (1.0 / max(cfg.iters - 1, 1))
     means_groups = [pg for pg in opt.param_groups if pg.get("name") == "means"]
     for step in range(cfg.iters):
-        if not order:
-            order = list(gen.permutation(num_views))
-        out, target = render_view(order.pop())
-        if out.projected.means2d.requires_grad:
-            out.projected.means2d.retain_grad()
-        loss = photometric_loss(out.color, target, ssim_weight=cfg.ssim_weight)
+        renders, loss = [], 0.0
+        for _ in range(cfg.batch):
+            if not order:
+                order = list(gen.permutation(num_views))
+            out, target = render_view(order.pop())
+            if out.projected.means2d.requires_grad:
+                out.projected.means2d.retain_grad()
+            loss = (
+                loss + photometric_loss(out.color, target, ssim_weight=cfg.ssim_weight) / cfg.batch
+            )
+            renders.append(out)
         if extra_loss is not None:
             reg = extra_loss(step)
             if reg is not None:
@@ -219,7 +232,9 @@ def run_fit(
         for pg in means_groups:
             pg["lr"] *= decay
         if strategy:
-            strategy.step_post_backward(params, opt, state, out, step, extent)
+            strategy.step_post_backward(
+                params, opt, state, renders[0] if cfg.batch == 1 else renders, step, extent
+            )
         losses.append(float(loss.detach()))
         if callback is not None:
             mse = float(torch.mean((out.color.detach().clamp(0, 1) - target) ** 2))

@@ -29,14 +29,16 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from motion4d._validate import check_choice
 from motion4d.fourd import densify_ops
-from motion4d.fourd.densify import DensifyStrategy
+from motion4d.fourd.densify import DensifyStrategy, step_renders
 from motion4d.fourd.fitting import FitConfig, Progress, run_fit, scene_extent
 from motion4d.fourd.gauss4d_math import (
     consistency_loss,
     covariance_4d,
     opacity_entropy_loss,
     rotation_4d,
+    sheared_gaussians,
     slice_gaussians,
 )
 from motion4d.fourd.gaussians import Gaussians, logit, rgb_to_sh0
@@ -132,8 +134,10 @@ class SpaceTimeDensify(DensifyStrategy):
 
     def step_post_backward(self, params, optimizer, state, out, step, scene_extent):
         """Accumulate statistics; on schedule prune, clone and split in space-time."""
-        if step < self.stop and out.projected.means2d.grad is not None:
-            self.accumulate_gradients(state, out)
+        renders = step_renders(out)
+        for o in renders:
+            if step < self.stop and o.projected.means2d.grad is not None:
+                self.accumulate_gradients(state, o, len(renders))
         if self.refines_at(step):
             clone, split = self.select(params, state, scene_extent, step)
             keep = ~self.prune_mask(params, state, scene_extent, step)
@@ -148,6 +152,7 @@ class SpaceTimeDensify(DensifyStrategy):
                 split[idx],
                 split_factor=self.split_factor,
                 rotation=_rotations_4d,
+                extra_means="times" if "times" in params else None,
             )
             state.update(self.initialize_state(params["means"].shape[0]))
         if self.resets_at(step):
@@ -310,6 +315,8 @@ class Gauss4D(Model4D):
         lr_time: float = 1e-3,
         lr_rotation: float = 5e-3,
         time_scale: float | None = None,
+        batch: int = 1,
+        motion_init: str = "flow",
     ) -> Gauss4D:
         """Fit to a `motion4d.fourd.data.SceneData` (one or more views per time).
 
@@ -348,7 +355,19 @@ class Gauss4D(Model4D):
             time (a start one time step wide left each time ~1/T of the Gaussians:
             25.66 vs 28.73 dB held-out on the synthetic rigid scene, 13 times,
             ``benchmarks/RESULTS.md``).
+        batch : int, default 1
+            Training images per step (`motion4d.fourd.fitting.FitConfig.batch`).
+        motion_init : {"flow", "none"}, default "flow"
+            With the per-time start and depth maps, each start point becomes the
+            sheared 4D Gaussian whose slices move at the velocity lifted from the
+            optical flow of the cameras seen at its time and the next
+            (`motion4d.fourd.gauss4d_math.sheared_gaussians`; scene flow, Vedula et al.,
+            as in the flow start of `motion4d.fourd.dynamic3d`), so a Gaussian of a
+            moving surface follows it over its temporal extent from the first step;
+            "none": every start is axis-aligned (static), as in [1]_, and the few
+            hundred steps must find each space-time rotation by gradient descent.
         """
+        check_choice(motion_init, ("flow", "none"), "motion_init")
         times = scene.unique_times
         cls.check_scene(scene)
         step_t = float(np.min(np.diff(times)))
@@ -371,7 +390,24 @@ class Gauss4D(Model4D):
                 np.concatenate(cols),
                 time_scale=_release_scale(times) if time_scale is None else time_scale * step_t,
             )
-        p = model.params
+            if motion_init == "flow" and scene.depths is not None:
+                scales = torch.exp(model.params["scales"])
+                sigma = scales[:, :3].max(dim=1).values.numpy().astype(np.float64)
+                bounds = np.cumsum([0] + [len(q) for q in pts])
+                vel = np.concatenate(
+                    [
+                        _start_velocities(scene, q, k, sigma[bounds[k] : bounds[k + 1]])
+                        for k, q in enumerate(pts)
+                    ]
+                )
+                left, right, log_scales = sheared_gaussians(
+                    scales, torch.as_tensor(vel, dtype=torch.float32)
+                )
+                model.params.update(quats_left=left, quats_right=right, scales=log_scales)
+        # the temporal means are a leaf of their own, so that Adam gives them their rate
+        p = {k: v for k, v in model.params.items() if k != "means"}
+        p["means"] = model.params["means"][:, :3]
+        p["times"] = model.params["means"][:, 3:]
         for k in p:
             p[k] = p[k].detach().clone().requires_grad_(True)
         extent = scene_extent(scene.cameras)
@@ -379,11 +415,14 @@ class Gauss4D(Model4D):
         strategy = SpaceTimeDensify(
             start=min(100, stop), stop=stop, every=100, max_gaussians=max_gaussians
         )
-        cfg = FitConfig(iters=iters, seed=seed, background=scene.background, densify=strategy)
+        cfg = FitConfig(
+            iters=iters, seed=seed, background=scene.background, densify=strategy, batch=batch
+        )
         bg = torch.tensor(scene.background, dtype=torch.float32)
         targets = torch.from_numpy(scene.images)
         groups = [
             {"params": [p["means"]], "lr": cfg.lr_means * extent, "name": "means"},
+            {"params": [p["times"]], "lr": lr_time, "name": "times"},
             {"params": [p["scales"]], "lr": cfg.lr_scales, "name": "scales"},
             {"params": [p["quats_left"]], "lr": lr_rotation, "name": "quats_left"},
             {"params": [p["quats_right"]], "lr": lr_rotation, "name": "quats_right"},
@@ -391,23 +430,18 @@ class Gauss4D(Model4D):
             {"params": [p["sh0"]], "lr": cfg.lr_sh0, "name": "sh0"},
             {"params": [p["shN"]], "lr": cfg.lr_sh0 / 20, "name": "shN"},
         ]
-        # the temporal mean moves at its own rate: a 4-vector group cannot split rates,
-        # so the time coordinate's gradient is rescaled to lr_time / (lr_means extent)
-        ratio = lr_time / (cfg.lr_means * extent)
         knn = {"n": -1, "index": None}
 
         def render_view(i: int):
-            m = p["means"]
-            # identity forward; backward scales the time column's gradient by `ratio`
-            tcol = m[:, 3:] * ratio + (m[:, 3:] * (1 - ratio)).detach()
-            view = dict(p, means=torch.cat([m[:, :3], tcol], dim=1))
+            view = dict(p, means=torch.cat([p["means"], p["times"]], dim=1))
             out = render_4d(view, scene.cameras[i], float(scene.times[i]), background=bg)
             return out, targets[i]
 
         def regularise(step: int):
             n = p["means"].shape[0]
             if knn["n"] != n:
-                knn["index"] = _space_time_neighbours(p["means"].detach(), extent, neighbours)
+                m4 = torch.cat([p["means"], p["times"]], dim=1).detach()
+                knn["index"] = _space_time_neighbours(m4, extent, neighbours)
                 knn["n"] = n
             cov = covariance_4d(p["quats_left"], p["quats_right"], torch.exp(p["scales"]))
             vel = cov[:, :3, 3] / cov[:, 3, 3].clamp_min(1e-12)[:, None]
@@ -425,8 +459,8 @@ class Gauss4D(Model4D):
             extra_loss=regularise,
             callback=callback,
         )
-        for k in p:
-            p[k] = p[k].detach()
+        p["means"] = torch.cat([p["means"], p["times"]], dim=1)
+        model.params = {k: p[k].detach() for k in PARAMS_4D}
         model.meta = {
             "background": list(scene.background),
             "width": scene.width,
@@ -439,6 +473,49 @@ class Gauss4D(Model4D):
             "final_loss": losses[-1],
         }
         return model
+
+
+def _start_velocities(scene, points: np.ndarray, k: int, sigma: np.ndarray) -> np.ndarray:
+    """Velocities of the start points of training time `k` from the cameras' optical flow.
+
+    Each camera seen at time k and at the next training time (the previous one for the
+    last time) gives its optical flow (`motion4d.flow.estimate_flow`, occlusions removed
+    by the forward-backward check); `motion4d.fourd.flow_lift.lift_flow` lifts it to the
+    3D displacement of the points (scene flow, Vedula et al.; a point counts in a camera
+    where it lies within three of its deviations `sigma` of the scene's depth), divided
+    by the time step. Zero where no camera sees a point, or without depth maps or
+    cameras seen at both times.
+    """
+    from motion4d.flow import estimate_flow, occlusion_mask
+    from motion4d.fourd.flow_lift import lift_flow
+
+    times = scene.unique_times
+    if scene.depths is None or len(times) < 2:
+        return np.zeros_like(points)
+    j = k + 1 if k + 1 < len(times) else k - 1
+    before, after = scene.at_time(times[k]), scene.at_time(times[j])
+    pairs = [
+        (i, int(np.flatnonzero(after.views == v)[0]))
+        for i, v in enumerate(before.views)
+        if v >= 0 and (after.views == v).sum() == 1
+    ]
+    if not pairs:
+        return np.zeros_like(points)
+    flows = []
+    for a, b in pairs:
+        fw = estimate_flow(before.images[a], after.images[b])
+        bw = estimate_flow(after.images[b], before.images[a])
+        fw[occlusion_mask(fw, bw)] = np.nan
+        flows.append(fw)
+    disp, _ = lift_flow(
+        points,
+        [before.cameras[a] for a, _ in pairs],
+        [after.cameras[b] for _, b in pairs],
+        np.stack(flows),
+        depths=np.stack([before.depths[a] for a, _ in pairs]),
+        depth_tol=3 * sigma,
+    )
+    return disp / (times[j] - times[k])
 
 
 def _release_scale(times: np.ndarray) -> float:
