@@ -244,15 +244,3 @@ def test_gauss4d_temporal_means_move_at_lr_time(blob_scene):
     moved = np.abs(fast.params["means"][:, 3].numpy() - t0)
     # Adam moves a consistently pushed parameter about lr per step: up to 20 x 0.05
     assert moved.max() > 0.3
-
-
-def test_gauss4d_flow_start_tilts_the_start_to_the_scene_flow(blob_scene):
-    # before: every start point was axis-aligned in space-time (velocity 0), and the few
-    # hundred steps had to find each tilt; the blob moves by 0.3 per unit time in x
-    fit = MODELS.get("gauss4d").function.fit
-    model = fit(blob_scene[0], iters=1, init="depth", num_init=600, seed=0)
-    vel = model.slice_at(0.5).velocities.numpy()
-    assert abs(np.median(vel[:, 0]) - 0.3) < 0.06
-    assert np.median(np.abs(vel[:, 1:])) < 0.05
-    still = fit(blob_scene[0], iters=1, init="depth", num_init=600, seed=0, motion_init="none")
-    assert np.abs(still.slice_at(0.5).velocities.numpy()).max() < 0.02

@@ -6,18 +6,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from motion4d.fourd.dynamic3d import neighbour_graph, rigidity_losses  # noqa: E402
-from motion4d.fourd.gauss4d import (  # noqa: E402
-    Gauss4D,
-    SpaceTimeDensify,
-    render_4d,
-)
-from motion4d.fourd.gauss4d_math import (  # noqa: E402
-    covariance_4d,
-    quaternions_of_rotation_4d,
-    rotation_4d,
-    sheared_gaussians,
-    slice_gaussians,
-)
+from motion4d.fourd.gauss4d import Gauss4D, SpaceTimeDensify, render_4d  # noqa: E402
 from motion4d.fourd.quaternion_ops import dq_apply, dq_blend, dq_from_rt  # noqa: E402
 from motion4d.geometry.camera import intrinsics_from_fov, look_at  # noqa: E402
 from motion4d.geometry.rotations import (  # noqa: E402
@@ -88,28 +77,3 @@ def test_space_time_densify_splits_long_lived_gaussians_in_time():
     assert np.ptp(times) > 0.05
     np.testing.assert_allclose(torch.exp(p["scales"][:, 3]).detach().numpy(), 0.5 / 1.6, rtol=1e-5)
     assert all(p[name] is opt.param_groups[i]["params"][0] for i, name in enumerate(p))
-
-
-def test_sheared_gaussians_slice_to_the_moving_start():
-    gen = torch.Generator().manual_seed(0)
-    n = 50
-    scales = torch.cat([0.03 + 0.04 * torch.rand(n, 3, generator=gen), torch.full((n, 1), 0.45)], 1)
-    vel = 2.0 * torch.randn(n, 3, generator=gen)
-    vel[0] = 0.0
-    left, right, log_scales = sheared_gaussians(scales, vel)
-    cov = covariance_4d(left, right, torch.exp(log_scales))
-    sl = slice_gaussians(torch.zeros(n, 4), cov, 0.3)
-    np.testing.assert_allclose(sl.velocities.numpy(), vel.numpy(), atol=1e-4)
-    # the slice is the axis-aligned start (no stretch along the motion), same lifetime
-    np.testing.assert_allclose(
-        sl.covariances.numpy(), torch.diag_embed(scales[:, :3] ** 2).numpy(), atol=5e-6
-    )  # float32 parameters: the variances are 1e-3 to 5e-3
-    np.testing.assert_allclose(cov[:, 3, 3].sqrt().numpy(), 0.45, rtol=1e-4)
-
-
-def test_quaternions_of_rotation_4d_invert_rotation_4d():
-    gen = torch.Generator().manual_seed(1)
-    left, right = torch.randn(40, 4, generator=gen), torch.randn(40, 4, generator=gen)
-    rot = rotation_4d(left, right).double()
-    back = rotation_4d(*quaternions_of_rotation_4d(rot))
-    np.testing.assert_allclose(back.numpy(), rot.numpy(), atol=1e-6)

@@ -132,3 +132,36 @@ def test_screen_size_prune_spares_the_far_background():
     state["radius"][:] = torch.tensor([0.5, 0.5, 0.01])  # two fill half the image
     state["depth"][:] = torch.tensor([3.0, 40.0, 3.0])  # one of them far (extent 10)
     assert s.prune_mask(g.params, state, 10.0, 300).tolist() == [True, False, False]
+
+
+def test_run_fit_batch_renders_several_views_per_step_and_averages_their_loss():
+    from motion4d.fourd.fitting import run_fit
+    from motion4d.fourd.losses import photometric_loss
+
+    rng = np.random.default_rng(0)
+    g = Gaussians.from_points(rng.uniform(-0.5, 0.5, (30, 3)), opacity=0.5, rng=0)
+    p = {k: v.requires_grad_(True) for k, v in g.params.items()}
+    cam = _camera()
+    targets = [torch.full((16, 16, 3), v) for v in (0.2, 0.8)]
+    seen, first = [], []
+
+    def render_view(i):
+        seen.append(i)
+        out = g.render(cam)
+        if not first:
+            first.append(float(photometric_loss(out.color.detach(), targets[i], ssim_weight=0.2)))
+        return out, targets[i]
+
+    strategy = DensifyStrategy(start=0, stop=10, every=100)  # statistics only
+    cfg = FitConfig(iters=3, batch=2, densify=strategy)
+    groups = [{"params": [v], "lr": 0.0, "name": k} for k, v in p.items()]
+    losses = run_fit(p, groups, 2, render_view, cfg, extent=1.0)
+    # two views per step, each view once per epoch; the loss is their mean
+    assert len(seen) == 6 and sorted(seen[:2]) == [0, 1]
+    assert len(losses) == 3
+    with torch.no_grad():
+        both = [float(photometric_loss(g.render(cam).color, t, ssim_weight=0.2)) for t in targets]
+    assert losses[0] == pytest.approx(np.mean(both), rel=1e-5)
+    assert first[0] != pytest.approx(losses[0], rel=1e-3)
+    with pytest.raises(ValueError, match="batch"):
+        FitConfig(batch=0)

@@ -9,7 +9,7 @@ Gaussians whose sliced opacity is below the rasterizer's alpha threshold are ski
 (marked invisible), so a time sees only the primitives alive then. Works from one view
 per time (monocular video) as well as from several.
 
-Fitting (`Gauss4D.fit`): one (view, time) image per step, photometric loss plus the
+Fitting (`Gauss4D.fit`): two (view, time) images per step, photometric loss plus the
 4D consistency loss and the opacity entropy loss of 4D-Rotor [2]_, and the time-aware
 density control of `SpaceTimeDensify`.
 
@@ -29,7 +29,6 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from motion4d._validate import check_choice
 from motion4d.fourd import densify_ops
 from motion4d.fourd.densify import DensifyStrategy, step_renders
 from motion4d.fourd.fitting import FitConfig, Progress, run_fit, scene_extent
@@ -38,7 +37,6 @@ from motion4d.fourd.gauss4d_math import (
     covariance_4d,
     opacity_entropy_loss,
     rotation_4d,
-    sheared_gaussians,
     slice_gaussians,
 )
 from motion4d.fourd.gaussians import Gaussians, logit, rgb_to_sh0
@@ -315,8 +313,7 @@ class Gauss4D(Model4D):
         lr_time: float = 1e-3,
         lr_rotation: float = 5e-3,
         time_scale: float | None = None,
-        batch: int = 1,
-        motion_init: str = "flow",
+        batch: int = 2,
     ) -> Gauss4D:
         """Fit to a `motion4d.fourd.data.SceneData` (one or more views per time).
 
@@ -342,7 +339,10 @@ class Gauss4D(Model4D):
             densification).
         max_gaussians : int, default 200000
         lr_time : float, default 1e-3
-            Adam rate of the temporal means.
+            Adam rate of the temporal means, constant (the authors' release of [1]_
+            does not decay it either); a parameter group of its own, as a rate must be
+            for Adam (scaling the time column's gradient, as before, was undone by
+            Adam's normalisation and left the times at the decaying position rate).
         lr_rotation : float, default 5e-3
             Adam rate of the two quaternions (five times the 3D rate of [1]_: with a
             few hundred steps, not 30000, the space-time tilt that carries the motion
@@ -355,19 +355,14 @@ class Gauss4D(Model4D):
             time (a start one time step wide left each time ~1/T of the Gaussians:
             25.66 vs 28.73 dB held-out on the synthetic rigid scene, 13 times,
             ``benchmarks/RESULTS.md``).
-        batch : int, default 1
-            Training images per step (`motion4d.fourd.fitting.FitConfig.batch`).
-        motion_init : {"flow", "none"}, default "flow"
-            With the per-time start and depth maps, each start point becomes the
-            sheared 4D Gaussian whose slices move at the velocity lifted from the
-            optical flow of the cameras seen at its time and the next
-            (`motion4d.fourd.gauss4d_math.sheared_gaussians`; scene flow, Vedula et al.,
-            as in the flow start of `motion4d.fourd.dynamic3d`), so a Gaussian of a
-            moving surface follows it over its temporal extent from the first step;
-            "none": every start is axis-aligned (static), as in [1]_, and the few
-            hundred steps must find each space-time rotation by gradient descent.
+        batch : int, default 2
+            Training images per step, their mean loss (`motion4d.fourd.fitting.FitConfig
+            .batch`; the authors' release of [1]_ fits D-NeRF scenes with 2). Each step
+            then sees two times, so the temporal parameters get gradients from both
+            sides of a Gaussian's temporal mean: on the synthetic rigid scene (13 times,
+            8 views, 900 steps) 28.88 -> 33.35 dB held out, for about twice the CPU
+            time (``benchmarks/RESULTS.md``).
         """
-        check_choice(motion_init, ("flow", "none"), "motion_init")
         times = scene.unique_times
         cls.check_scene(scene)
         step_t = float(np.min(np.diff(times)))
@@ -390,20 +385,6 @@ class Gauss4D(Model4D):
                 np.concatenate(cols),
                 time_scale=_release_scale(times) if time_scale is None else time_scale * step_t,
             )
-            if motion_init == "flow" and scene.depths is not None:
-                scales = torch.exp(model.params["scales"])
-                sigma = scales[:, :3].max(dim=1).values.numpy().astype(np.float64)
-                bounds = np.cumsum([0] + [len(q) for q in pts])
-                vel = np.concatenate(
-                    [
-                        _start_velocities(scene, q, k, sigma[bounds[k] : bounds[k + 1]])
-                        for k, q in enumerate(pts)
-                    ]
-                )
-                left, right, log_scales = sheared_gaussians(
-                    scales, torch.as_tensor(vel, dtype=torch.float32)
-                )
-                model.params.update(quats_left=left, quats_right=right, scales=log_scales)
         # the temporal means are a leaf of their own, so that Adam gives them their rate
         p = {k: v for k, v in model.params.items() if k != "means"}
         p["means"] = model.params["means"][:, :3]
@@ -473,49 +454,6 @@ class Gauss4D(Model4D):
             "final_loss": losses[-1],
         }
         return model
-
-
-def _start_velocities(scene, points: np.ndarray, k: int, sigma: np.ndarray) -> np.ndarray:
-    """Velocities of the start points of training time `k` from the cameras' optical flow.
-
-    Each camera seen at time k and at the next training time (the previous one for the
-    last time) gives its optical flow (`motion4d.flow.estimate_flow`, occlusions removed
-    by the forward-backward check); `motion4d.fourd.flow_lift.lift_flow` lifts it to the
-    3D displacement of the points (scene flow, Vedula et al.; a point counts in a camera
-    where it lies within three of its deviations `sigma` of the scene's depth), divided
-    by the time step. Zero where no camera sees a point, or without depth maps or
-    cameras seen at both times.
-    """
-    from motion4d.flow import estimate_flow, occlusion_mask
-    from motion4d.fourd.flow_lift import lift_flow
-
-    times = scene.unique_times
-    if scene.depths is None or len(times) < 2:
-        return np.zeros_like(points)
-    j = k + 1 if k + 1 < len(times) else k - 1
-    before, after = scene.at_time(times[k]), scene.at_time(times[j])
-    pairs = [
-        (i, int(np.flatnonzero(after.views == v)[0]))
-        for i, v in enumerate(before.views)
-        if v >= 0 and (after.views == v).sum() == 1
-    ]
-    if not pairs:
-        return np.zeros_like(points)
-    flows = []
-    for a, b in pairs:
-        fw = estimate_flow(before.images[a], after.images[b])
-        bw = estimate_flow(after.images[b], before.images[a])
-        fw[occlusion_mask(fw, bw)] = np.nan
-        flows.append(fw)
-    disp, _ = lift_flow(
-        points,
-        [before.cameras[a] for a, _ in pairs],
-        [after.cameras[b] for _, b in pairs],
-        np.stack(flows),
-        depths=np.stack([before.depths[a] for a, _ in pairs]),
-        depth_tol=3 * sigma,
-    )
-    return disp / (times[j] - times[k])
 
 
 def _release_scale(times: np.ndarray) -> float:

@@ -30,16 +30,12 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-from motion4d.fourd.quaternion_ops import quat_conjugate, quat_multiply
-
 __all__ = [
     "Slice4D",
     "consistency_loss",
     "covariance_4d",
     "opacity_entropy_loss",
-    "quaternions_of_rotation_4d",
     "rotation_4d",
-    "sheared_gaussians",
     "slice_gaussians",
 ]
 
@@ -82,80 +78,6 @@ def rotation_4d(left: Tensor, right: Tensor) -> Tensor:
         -2,
     )
     return lm @ rm
-
-
-def quaternions_of_rotation_4d(rot: Tensor) -> tuple[Tensor, Tensor]:
-    """The left and right unit quaternions of 4D rotations (inverse of `rotation_4d`).
-
-    `rotation_4d` maps ``x`` (read as the quaternion ``(x, y, z, t)``) to ``q_l x q_r``.
-    For a quaternion ``u``, ``sum_k R(e_k u) conj(e_k) = q_l sum_k e_k (u q_r) conj(e_k)
-    = 4 Re(u q_r) q_l`` over the basis ``e_k`` (the sum of ``e_k w conj(e_k)`` is
-    ``4 Re(w)``), so ``q_l`` is that sum normalised, with ``u`` the basis quaternion that
-    gives it the largest norm, and ``q_r = conj(q_l) R(1)``. The pair is unique up to
-    a joint sign.
-
-    Parameters
-    ----------
-    rot : Tensor of shape (N, 4, 4)
-        Rotations (orthogonal, determinant +1).
-
-    Returns
-    -------
-    left, right : Tensor of shape (N, 4)
-    """
-    basis = torch.eye(4, dtype=rot.dtype)
-    conj = quat_conjugate(basis)
-    best = None
-    for u in basis:
-        moved = rot @ quat_multiply(basis, u.expand(4, 4)).T  # columns R(e_k u)
-        cand = sum(quat_multiply(moved[..., k], conj[k].expand_as(moved[..., k])) for k in range(4))
-        if best is None:
-            best = cand
-        else:
-            better = torch.linalg.vector_norm(cand, dim=-1) > torch.linalg.vector_norm(best, dim=-1)
-            best = torch.where(better[:, None], cand, best)
-    left = _unit(best)
-    right = quat_multiply(quat_conjugate(left), rot[..., :, 0])
-    return left, _unit(right)
-
-
-def sheared_gaussians(scales: Tensor, velocities: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-    """4D Gaussians whose slices are axis-aligned 3D Gaussians moving at `velocities`.
-
-    The covariance ``[[C + S v v^T, S v], [S v^T, S]]`` (C the diagonal spatial and S
-    the temporal variance of `scales`) has, by eq. 7 of [1]_, the sliced mean
-    ``mu_x + v (t - mu_t)``, the sliced covariance C and the temporal marginal of
-    variance S at every velocity v: the static start, moving. Its eigenvectors give the
-    rotation (`quaternions_of_rotation_4d`) and its eigenvalues the scales, in ascending
-    order (the temporal axis last while S exceeds the spatial variances).
-
-    Parameters
-    ----------
-    scales : Tensor of shape (N, 4)
-        Standard deviations along x, y, z, t (activated).
-    velocities : Tensor of shape (N, 3)
-
-    Returns
-    -------
-    left, right : Tensor of shape (N, 4)
-    log_scales : Tensor of shape (N, 4)
-    """
-    sd = scales.double()
-    v = velocities.double()
-    var_t = sd[:, 3] ** 2
-    n = len(sd)
-    cov = torch.zeros((n, 4, 4), dtype=torch.float64)
-    cov[:, :3, :3] = torch.diag_embed(sd[:, :3] ** 2) + var_t[:, None, None] * (
-        v[:, :, None] * v[:, None, :]
-    )
-    cov[:, :3, 3] = var_t[:, None] * v
-    cov[:, 3, :3] = var_t[:, None] * v
-    cov[:, 3, 3] = var_t
-    evals, evecs = torch.linalg.eigh(cov)
-    evecs[:, :, 3] *= torch.sign(torch.linalg.det(evecs))[:, None]
-    left, right = quaternions_of_rotation_4d(evecs)
-    log_scales = 0.5 * torch.log(evals.clamp_min(1e-30))
-    return left.float(), right.float(), log_scales.float()
 
 
 def covariance_4d(left: Tensor, right: Tensor, scales: Tensor) -> Tensor:
