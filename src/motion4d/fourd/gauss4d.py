@@ -357,11 +357,10 @@ class Gauss4D(Model4D):
             ``benchmarks/RESULTS.md``).
         batch : int, default 2
             Training images per step, their mean loss (`motion4d.fourd.fitting.FitConfig
-            .batch`; the authors' release of [1]_ fits D-NeRF scenes with 2). Each step
-            then sees two times, so the temporal parameters get gradients from both
-            sides of a Gaussian's temporal mean: on the synthetic rigid scene (13 times,
-            8 views, 900 steps) 28.88 -> 33.35 dB held out, for about twice the CPU
-            time (``benchmarks/RESULTS.md``).
+            .batch`; the authors' release of [1]_ fits D-NeRF scenes with 2). On the
+            synthetic rigid scene (13 times, 8 views, 900 steps) 28.88 -> 33.35 dB held
+            out for about twice the CPU time, where 1800 steps of one image stay at
+            28.72 dB: not the number of renders (``benchmarks/RESULTS.md``).
         """
         times = scene.unique_times
         cls.check_scene(scene)
@@ -449,6 +448,7 @@ class Gauss4D(Model4D):
             "times": [float(t) for t in times],
             "scene": scene.name,
             "iters": int(iters),
+            "batch": int(batch),
             "init": "+".join(sorted(sources)) if seq_source is None else f"sequence {seq_source}",
             "weights": [consistency_weight, entropy_weight],
             "final_loss": losses[-1],
