@@ -239,3 +239,17 @@ def test_gauss4d_per_time_start_spans_the_sequence(blob_scene):
 def test_dynamic3d_rejects_bad_lr_decay(blob_scene, bad):
     with pytest.raises(ValueError, match="lr_decay"):
         MODELS.get("dynamic3d").function.fit(blob_scene[0], iters=2, lr_decay=bad)
+
+
+def test_gauss4d_temporal_means_move_at_lr_time(blob_scene):
+    # before: the time column shared the positions' Adam group and only its gradient was
+    # rescaled, which Adam's normalisation undoes, so lr_time had no effect (the times
+    # moved at the position rate, 1.6e-4 x extent per step, about 0.02 in 20 steps here)
+    fit = MODELS.get("gauss4d").function.fit
+    start = fit(blob_scene[0], iters=1, init="points", seed=0, lr_time=0.0)
+    t0 = start.params["means"][:, 3].numpy()
+    assert np.allclose(t0, np.repeat(TIMES, len(t0) // len(TIMES)))
+    fast = fit(blob_scene[0], iters=20, init="points", seed=0, lr_time=0.05)
+    moved = np.abs(fast.params["means"][:, 3].numpy() - t0)
+    # Adam moves a consistently pushed parameter about lr per step: up to 20 x 0.05
+    assert moved.max() > 0.3

@@ -9,7 +9,7 @@ Gaussians whose sliced opacity is below the rasterizer's alpha threshold are ski
 (marked invisible), so a time sees only the primitives alive then. Works from one view
 per time (monocular video) as well as from several.
 
-Fitting (`Gauss4D.fit`): one (view, time) image per step, photometric loss plus the
+Fitting (`Gauss4D.fit`): two (view, time) images per step, photometric loss plus the
 4D consistency loss and the opacity entropy loss of 4D-Rotor [2]_, and the time-aware
 density control of `SpaceTimeDensify`.
 
@@ -30,7 +30,7 @@ import torch
 from torch import Tensor
 
 from motion4d.fourd import densify_ops
-from motion4d.fourd.densify import DensifyStrategy
+from motion4d.fourd.densify import DensifyStrategy, step_renders
 from motion4d.fourd.fitting import FitConfig, Progress, run_fit, scene_extent
 from motion4d.fourd.gauss4d_math import (
     consistency_loss,
@@ -132,8 +132,10 @@ class SpaceTimeDensify(DensifyStrategy):
 
     def step_post_backward(self, params, optimizer, state, out, step, scene_extent):
         """Accumulate statistics; on schedule prune, clone and split in space-time."""
-        if step < self.stop and out.projected.means2d.grad is not None:
-            self.accumulate_gradients(state, out)
+        renders = step_renders(out)
+        for o in renders:
+            if step < self.stop and o.projected.means2d.grad is not None:
+                self.accumulate_gradients(state, o, len(renders))
         if self.refines_at(step):
             clone, split = self.select(params, state, scene_extent, step)
             keep = ~self.prune_mask(params, state, scene_extent, step)
@@ -148,6 +150,7 @@ class SpaceTimeDensify(DensifyStrategy):
                 split[idx],
                 split_factor=self.split_factor,
                 rotation=_rotations_4d,
+                extra_means="times" if "times" in params else None,
             )
             state.update(self.initialize_state(params["means"].shape[0]))
         if self.resets_at(step):
@@ -310,6 +313,7 @@ class Gauss4D(Model4D):
         lr_time: float = 1e-3,
         lr_rotation: float = 5e-3,
         time_scale: float | None = None,
+        batch: int = 2,
     ) -> Gauss4D:
         """Fit to a `motion4d.fourd.data.SceneData` (one or more views per time).
 
@@ -335,7 +339,10 @@ class Gauss4D(Model4D):
             densification).
         max_gaussians : int, default 200000
         lr_time : float, default 1e-3
-            Adam rate of the temporal means.
+            Adam rate of the temporal means, constant (the authors' release of [1]_
+            does not decay it either); a parameter group of its own, as a rate must be
+            for Adam (scaling the time column's gradient, as before, was undone by
+            Adam's normalisation and left the times at the decaying position rate).
         lr_rotation : float, default 5e-3
             Adam rate of the two quaternions (five times the 3D rate of [1]_: with a
             few hundred steps, not 30000, the space-time tilt that carries the motion
@@ -348,6 +355,12 @@ class Gauss4D(Model4D):
             time (a start one time step wide left each time ~1/T of the Gaussians:
             25.66 vs 28.73 dB held-out on the synthetic rigid scene, 13 times,
             ``benchmarks/RESULTS.md``).
+        batch : int, default 2
+            Training images per step, their mean loss (`motion4d.fourd.fitting.FitConfig
+            .batch`; the authors' release of [1]_ fits D-NeRF scenes with 2). On the
+            synthetic rigid scene (13 times, 8 views, 900 steps) 28.88 -> 33.35 dB held
+            out for about twice the CPU time, where 1800 steps of one image stay at
+            28.72 dB: not the number of renders (``benchmarks/RESULTS.md``).
         """
         times = scene.unique_times
         cls.check_scene(scene)
@@ -371,7 +384,10 @@ class Gauss4D(Model4D):
                 np.concatenate(cols),
                 time_scale=_release_scale(times) if time_scale is None else time_scale * step_t,
             )
-        p = model.params
+        # the temporal means are a leaf of their own, so that Adam gives them their rate
+        p = {k: v for k, v in model.params.items() if k != "means"}
+        p["means"] = model.params["means"][:, :3]
+        p["times"] = model.params["means"][:, 3:]
         for k in p:
             p[k] = p[k].detach().clone().requires_grad_(True)
         extent = scene_extent(scene.cameras)
@@ -379,11 +395,14 @@ class Gauss4D(Model4D):
         strategy = SpaceTimeDensify(
             start=min(100, stop), stop=stop, every=100, max_gaussians=max_gaussians
         )
-        cfg = FitConfig(iters=iters, seed=seed, background=scene.background, densify=strategy)
+        cfg = FitConfig(
+            iters=iters, seed=seed, background=scene.background, densify=strategy, batch=batch
+        )
         bg = torch.tensor(scene.background, dtype=torch.float32)
         targets = torch.from_numpy(scene.images)
         groups = [
             {"params": [p["means"]], "lr": cfg.lr_means * extent, "name": "means"},
+            {"params": [p["times"]], "lr": lr_time, "name": "times"},
             {"params": [p["scales"]], "lr": cfg.lr_scales, "name": "scales"},
             {"params": [p["quats_left"]], "lr": lr_rotation, "name": "quats_left"},
             {"params": [p["quats_right"]], "lr": lr_rotation, "name": "quats_right"},
@@ -391,23 +410,18 @@ class Gauss4D(Model4D):
             {"params": [p["sh0"]], "lr": cfg.lr_sh0, "name": "sh0"},
             {"params": [p["shN"]], "lr": cfg.lr_sh0 / 20, "name": "shN"},
         ]
-        # the temporal mean moves at its own rate: a 4-vector group cannot split rates,
-        # so the time coordinate's gradient is rescaled to lr_time / (lr_means extent)
-        ratio = lr_time / (cfg.lr_means * extent)
         knn = {"n": -1, "index": None}
 
         def render_view(i: int):
-            m = p["means"]
-            # identity forward; backward scales the time column's gradient by `ratio`
-            tcol = m[:, 3:] * ratio + (m[:, 3:] * (1 - ratio)).detach()
-            view = dict(p, means=torch.cat([m[:, :3], tcol], dim=1))
+            view = dict(p, means=torch.cat([p["means"], p["times"]], dim=1))
             out = render_4d(view, scene.cameras[i], float(scene.times[i]), background=bg)
             return out, targets[i]
 
         def regularise(step: int):
             n = p["means"].shape[0]
             if knn["n"] != n:
-                knn["index"] = _space_time_neighbours(p["means"].detach(), extent, neighbours)
+                m4 = torch.cat([p["means"], p["times"]], dim=1).detach()
+                knn["index"] = _space_time_neighbours(m4, extent, neighbours)
                 knn["n"] = n
             cov = covariance_4d(p["quats_left"], p["quats_right"], torch.exp(p["scales"]))
             vel = cov[:, :3, 3] / cov[:, 3, 3].clamp_min(1e-12)[:, None]
@@ -425,8 +439,8 @@ class Gauss4D(Model4D):
             extra_loss=regularise,
             callback=callback,
         )
-        for k in p:
-            p[k] = p[k].detach()
+        p["means"] = torch.cat([p["means"], p["times"]], dim=1)
+        model.params = {k: p[k].detach() for k in PARAMS_4D}
         model.meta = {
             "background": list(scene.background),
             "width": scene.width,
@@ -434,6 +448,7 @@ class Gauss4D(Model4D):
             "times": [float(t) for t in times],
             "scene": scene.name,
             "iters": int(iters),
+            "batch": int(batch),
             "init": "+".join(sorted(sources)) if seq_source is None else f"sequence {seq_source}",
             "weights": [consistency_weight, entropy_weight],
             "final_loss": losses[-1],
