@@ -184,6 +184,21 @@ def test_select_subsets_images_cameras_times_views_and_depths(blob_scene):
         scene.select(keep[:-1])
 
 
+def test_fit_meta_records_the_scene_and_the_fit(blob_scene):
+    scene, _ = blob_scene
+    meta = scene.fit_meta(7)
+    assert meta == {
+        "background": [float(c) for c in scene.background],
+        "width": scene.images.shape[2],
+        "height": scene.images.shape[1],
+        "times": sorted({float(t) for t in scene.times}),
+        "scene": scene.name,
+        "iters": 7,
+    }
+    custom = scene.fit_meta(3, times=[0.0, 0.5], background=(1.0, 1.0, 1.0))
+    assert custom["times"] == [0.0, 0.5] and custom["background"] == [1.0, 1.0, 1.0]
+
+
 def _one_camera_per_time(scene):
     """Camera v at the v-th time only, no depth, no shipped points (the D-NeRF layout)."""
     keep = np.array([v == round(t * 2) for v, t in zip(scene.views, scene.times, strict=True)])

@@ -374,12 +374,7 @@ class FieldModel(Model4D):
             cfg.time_resolution = max(2, len(scene.unique_times))
         box = scene_box(scene)
         meta = {
-            "background": list(scene.background),
-            "width": scene.width,
-            "height": scene.height,
-            "times": [float(v) for v in scene.unique_times],
-            "scene": scene.name,
-            "iters": int(iters),
+            **scene.fit_meta(iters),
             "seed": int(seed),
         }
         model = cls(cfg, box, meta, seed=seed)

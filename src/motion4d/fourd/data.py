@@ -157,6 +157,33 @@ class SceneData:
         """The distinct training times, sorted."""
         return np.unique(self.times)
 
+    def fit_meta(self, iters: int, *, times=None, background=None) -> dict:
+        """The metadata every fitted model records of its scene and fit.
+
+        Parameters
+        ----------
+        iters : int
+            Optimisation steps of the fit.
+        times : array_like, optional
+            The model's times (default `unique_times`).
+        background : sequence of float, optional
+            The background colour rendered behind the model (default the scene's).
+
+        Returns
+        -------
+        dict
+            ``background``, ``width``, ``height``, ``times``, ``scene`` and ``iters``;
+            each model adds its own keys after these.
+        """
+        return {
+            "background": list(self.background if background is None else background),
+            "width": self.width,
+            "height": self.height,
+            "times": [float(t) for t in (self.unique_times if times is None else times)],
+            "scene": self.name,
+            "iters": int(iters),
+        }
+
     def at_time(self, t: float) -> SceneData:
         """The images taken at time `t` (a static scene of one time)."""
         sel = np.isclose(self.times, t)

@@ -528,12 +528,7 @@ class DynamicGaussians(Model4D):
             means_t.append(params["means"].detach())
             quats_t.append(quat_unit(params["quats"].detach()))
         meta: dict[str, Any] = {
-            "background": list(scene.background),
-            "width": scene.width,
-            "height": scene.height,
-            "times": [float(t) for t in times],
-            "scene": scene.name,
-            "iters": int(iters),
+            **scene.fit_meta(iters, times=times),
             "iters_first": n_first,
             "iters_per_time": per_time,
             "init": start.source if seq_source is None else f"sequence {seq_source}",

@@ -442,12 +442,7 @@ class Gauss4D(Model4D):
         p["means"] = torch.cat([p["means"], p["times"]], dim=1)
         model.params = {k: p[k].detach() for k in PARAMS_4D}
         model.meta = {
-            "background": list(scene.background),
-            "width": scene.width,
-            "height": scene.height,
-            "times": [float(t) for t in times],
-            "scene": scene.name,
-            "iters": int(iters),
+            **scene.fit_meta(iters, times=times),
             "batch": int(batch),
             "init": "+".join(sorted(sources)) if seq_source is None else f"sequence {seq_source}",
             "weights": [consistency_weight, entropy_weight],

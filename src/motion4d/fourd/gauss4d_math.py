@@ -30,6 +30,8 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
+from motion4d.fourd.quaternion_ops import quat_unit
+
 __all__ = [
     "Slice4D",
     "consistency_loss",
@@ -38,10 +40,6 @@ __all__ = [
     "rotation_4d",
     "slice_gaussians",
 ]
-
-
-def _unit(q: Tensor) -> Tensor:
-    return q / torch.linalg.vector_norm(q, dim=-1, keepdim=True).clamp_min(1e-12)
 
 
 def rotation_4d(left: Tensor, right: Tensor) -> Tensor:
@@ -57,8 +55,8 @@ def rotation_4d(left: Tensor, right: Tensor) -> Tensor:
     Tensor of shape (..., 4, 4)
         Orthogonal with determinant +1; coordinates ordered (x, y, z, t).
     """
-    a, b, c, d = _unit(left).unbind(-1)
-    p, q, r, s = _unit(right).unbind(-1)
+    a, b, c, d = quat_unit(left).unbind(-1)
+    p, q, r, s = quat_unit(right).unbind(-1)
     lm = torch.stack(
         [
             torch.stack([a, -b, -c, -d], -1),

@@ -470,12 +470,7 @@ class ScaffoldModel(Model4D):
             scaffold.quats.detach(), scaffold.trans.detach(), scaffold.radius, scaffold.edges
         )
         meta: dict[str, Any] = {
-            "background": list(scene.background),
-            "width": scene.width,
-            "height": scene.height,
-            "times": [float(t) for t in times],
-            "scene": scene.name,
-            "iters": int(iters),
+            **scene.fit_meta(iters, times=times),
             "num_nodes": len(sel),
             "skin_k": int(skin_k),
             "final_loss": losses[-1],

@@ -105,12 +105,7 @@ class StaticModel(Model4D):
         cfg = config or static_fit_config(iters, background=scene.background, seed=seed, **densify)
         res = fit_static(scene.images, scene.cameras, g, config=cfg, callback=callback)
         meta = {
-            "background": list(cfg.background),
-            "width": scene.width,
-            "height": scene.height,
-            "times": [float(t) for t in scene.unique_times],
-            "scene": scene.name,
-            "iters": cfg.iters,
+            **scene.fit_meta(cfg.iters, background=cfg.background),
             "init": start.source,
             "num_init": len(start.points),
             "final_loss": res.losses[-1],
