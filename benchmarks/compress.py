@@ -178,12 +178,17 @@ def main() -> None:
     ap.add_argument("--quant-step", type=float, default=8.0)
     ap.add_argument("--search-radius", type=int, default=7)
     ap.add_argument("--preset", default="medium")
-    ap.add_argument("--sprite-flow", default="lucas-kanade")
+    ap.add_argument(
+        "--sprite-flow",
+        default=None,
+        help="flow behind the sprite layers (default: the codec's own, as the CLI uses)",
+    )
     ap.add_argument("--clips", default="realshort.mp4,cup.mp4,vtest_first250.avi,bikes.mp4")
     args = ap.parse_args()
     print(
         f"# Motion-compensated compression (quant step {args.quant_step}, x264 preset "
-        f"{args.preset}, {args.frames} frames per clip)\n"
+        f"{args.preset}, {args.frames} frames per clip, sprite flow "
+        f"{args.sprite_flow or 'the codec default'})\n"
     )
     print(
         "| clip | prediction | residual energy | vs differencing | est. KiB | file KiB | "
