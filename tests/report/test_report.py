@@ -76,7 +76,10 @@ def test_page_in_a_real_browser(page, tmp_path):
             played = tab.evaluate(
                 """async () => Promise.all(Array.from(document.querySelectorAll('video'))
                    .map(async v => { v.muted = true; await v.play();
-                     await new Promise(r => setTimeout(r, 600));
+                     // a loaded machine may take a while to decode: wait until the
+                     // video advances, for at most 15 s
+                     for (let i = 0; i < 150 && v.currentTime === 0; i++)
+                       await new Promise(r => setTimeout(r, 100));
                      return [v.error === null, v.readyState, v.currentTime]; }))"""
             )
             assert errors == []
@@ -86,14 +89,18 @@ def test_page_in_a_real_browser(page, tmp_path):
                 assert ok and state >= 2 and current > 0
             view = tab.locator("#fourd .js-plotly-plot").first
             view.scroll_into_view_if_needed()
-            tab.wait_for_timeout(1500)
-            shot = tmp_path / "fourd.png"
-            view.screenshot(path=str(shot))
             import cv2
 
-            img = cv2.imread(str(shot))
+            shot = tmp_path / "fourd.png"
             # the WebGL scene drew points: many pixels differ from the background colour
-            drawn = np.abs(img.astype(int) - img[2, 2].astype(int)).sum(axis=2) > 60
+            # (polled for at most 15 s, as a loaded machine may draw late)
+            for _ in range(10):
+                tab.wait_for_timeout(1500)
+                view.screenshot(path=str(shot))
+                img = cv2.imread(str(shot))
+                drawn = np.abs(img.astype(int) - img[2, 2].astype(int)).sum(axis=2) > 60
+                if drawn.mean() > 0.002:
+                    break
             assert drawn.mean() > 0.002
             assert tab.locator("#fourd canvas").count() >= 1
         finally:
