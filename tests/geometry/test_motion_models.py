@@ -165,12 +165,19 @@ def test_registry():
         get_model("projective")
 
 
-def test_homography_minimal_kernel_matches_reference():
-    rng = np.random.default_rng(11)
-    src = rng.uniform(0, 640, (64, 4, 2))
-    dst = rng.uniform(0, 640, (64, 4, 2))
+def _four_point_samples(seed, count, extent):
+    """`count` random 4-point samples; the first half mapped by one true homography."""
+    rng = np.random.default_rng(seed)
+    src = rng.uniform(0, extent, (count, 4, 2))
+    dst = rng.uniform(0, extent, (count, 4, 2))
     h = HomographyModel(true_matrix(HomographyModel, rng))
-    dst[:32] = h.apply(src[:32].reshape(-1, 2)).reshape(32, 4, 2)
+    half = count // 2
+    dst[:half] = h.apply(src[:half].reshape(-1, 2)).reshape(half, 4, 2)
+    return h, src, dst
+
+
+def test_homography_minimal_kernel_matches_reference():
+    h, src, dst = _four_point_samples(11, 64, 640)
     src[40, 2] = src[40, 0]  # repeated point: degenerate
     fast, ok = HomographyModel.fit_minimal_batch(src, dst)
     ref, ok_ref = HomographyModel._fit_minimal_reference(src, dst)
@@ -219,11 +226,7 @@ def test_every_model_implements_the_ransac_protocol():
 
 
 def test_homography_sample_ok_kernel_matches_reference():
-    rng = np.random.default_rng(21)
-    src = rng.uniform(0, 100, (200, 4, 2))
-    dst = rng.uniform(0, 100, (200, 4, 2))
-    h = HomographyModel(true_matrix(HomographyModel, rng))
-    dst[:100] = h.apply(src[:100].reshape(-1, 2)).reshape(100, 4, 2)
+    _, src, dst = _four_point_samples(21, 200, 100)
     src[150, 2] = (src[150, 0] + src[150, 1]) / 2  # three collinear points
     src[151, 3] = src[151, 1]  # a repeated point
     fast = HomographyModel.sample_ok(src, dst)
