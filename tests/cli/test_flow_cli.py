@@ -173,3 +173,14 @@ def test_nan_pixels_in_a_16bit_tiff_are_rejected(tmp_path, capsys):
 
 def test_unknown_option_exits_2(capsys):
     assert run(["flow", "--bogus"]) == 2
+
+
+@pytest.mark.parametrize("suffix", [".png", ".ppm"])
+def test_one_image_is_refused_as_a_single_image(pair, tmp_path, capsys, suffix):
+    d, seq = pair
+    one = tmp_path / f"one{suffix}"
+    write_image(one, seq.frames[0])
+    assert run(["flow", str(one), "-o", str(tmp_path / "out")]) == 2
+    _, err = _lines(capsys)
+    assert "is a single image; give two images or a video" in err
+    assert not (tmp_path / "out").exists()

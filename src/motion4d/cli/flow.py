@@ -21,8 +21,6 @@ from motion4d.cli.app import (
     require_output,
 )
 
-_IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp"}
-
 
 def _method_or_fail(method: str | None) -> str:
     from motion4d.flow import METHODS
@@ -124,7 +122,9 @@ def flow_command(
     elif len(inputs) == 1:
         if viz is not None:
             raise UserError("--viz is for two-image mode; video mode writes flow.mp4")
-        if Path(inputs[0]).suffix.lower() in _IMAGE_SUFFIXES and Path(inputs[0]).is_file():
+        from motion4d.io.image import IMAGE_EXTENSIONS
+
+        if Path(inputs[0]).suffix.lower() in IMAGE_EXTENSIONS and Path(inputs[0]).is_file():
             raise UserError(f"{inputs[0]!r} is a single image; give two images or a video")
         _flow_video(inputs[0], output, name, start, frames)
     else:
