@@ -232,9 +232,7 @@ def run_fit(
         for pg in means_groups:
             pg["lr"] *= decay
         if strategy:
-            strategy.step_post_backward(
-                params, opt, state, renders[0] if cfg.batch == 1 else renders, step, extent
-            )
+            strategy.step_post_backward(params, opt, state, renders, step, extent)
         losses.append(float(loss.detach()))
         if callback is not None:
             mse = float(torch.mean((out.color.detach().clamp(0, 1) - target) ** 2))
