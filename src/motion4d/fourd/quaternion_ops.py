@@ -16,6 +16,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from motion4d.geometry.rotations import hamilton_product
+
 __all__ = [
     "dq_apply",
     "dq_blend",
@@ -35,17 +37,7 @@ def quat_unit(q: Tensor) -> Tensor:
 
 def quat_multiply(a: Tensor, b: Tensor) -> Tensor:
     """Hamilton product ``a b`` of quaternions (..., 4)."""
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        dim=-1,
-    )
+    return torch.stack(hamilton_product(a.unbind(-1), b.unbind(-1)), dim=-1)
 
 
 def quat_conjugate(q: Tensor) -> Tensor:

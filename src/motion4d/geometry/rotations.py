@@ -20,6 +20,9 @@ References
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
 from motion4d.types import RigidMotion
@@ -305,18 +308,25 @@ def quat_multiply(q0: object, q1: object) -> np.ndarray:
     return _qmul(a, b)
 
 
+def hamilton_product(a: Sequence[Any], b: Sequence[Any]) -> list[Any]:
+    """The (w, x, y, z) components of the Hamilton product ``a b`` of two quaternions.
+
+    `a` and `b` are the four components of each (numpy arrays or torch tensors, or
+    anything else with ``*``, ``+`` and ``-``); the caller stacks the result. Shared by
+    `quat_multiply` here and its torch counterpart `motion4d.fourd.quaternion_ops`.
+    """
+    w0, x0, y0, z0 = a
+    w1, x1, y1, z1 = b
+    return [
+        w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1,
+        w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1,
+        w0 * y1 - x0 * z1 + y0 * w1 + z0 * x1,
+        w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1,
+    ]
+
+
 def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w0, x0, y0, z0 = np.moveaxis(a, -1, 0)
-    w1, x1, y1, z1 = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1,
-            w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1,
-            w0 * y1 - x0 * z1 + y0 * w1 + z0 * x1,
-            w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1,
-        ],
-        axis=-1,
-    )
+    return np.stack(hamilton_product(np.moveaxis(a, -1, 0), np.moveaxis(b, -1, 0)), axis=-1)
 
 
 def quat_conjugate(q: object) -> np.ndarray:
