@@ -72,6 +72,15 @@ def _renormalise(low, rng):
 
 
 @njit(cache=True)
+def _narrow(low, rng, c, f):
+    """The sub-range of a coded symbol: start ``c`` and width ``f`` in units of ``rng``.
+
+    The one interval update of the encoder and the decoder, which must agree to the bit.
+    """
+    return (low + np.uint64(c) * rng) & np.uint64(0xFFFFFFFF), rng * np.uint64(f)
+
+
+@njit(cache=True)
 def _encode_kernel(values, contexts, freq, total):
     mask = np.uint64(0xFFFFFFFF)
     out = np.empty(4 * len(values) + 16, np.uint8)
@@ -95,8 +104,7 @@ def _encode_kernel(values, contexts, freq, total):
                 c = (rest >> 8) & 255 if step == 1 else rest & 255
                 f, t = 1, 256
             rng = rng // np.uint64(t)
-            low = (low + np.uint64(c) * rng) & mask
-            rng = rng * np.uint64(f)
+            low, rng = _narrow(low, rng, c, f)
             while True:
                 shift, rng = _renormalise(low, rng)
                 if not shift:
@@ -150,8 +158,7 @@ def _decode_kernel(data, contexts, freq, total):
             else:
                 c, f = target, 1
                 rest = (rest << 8) | target
-            low = (low + np.uint64(c) * rng) & mask
-            rng = rng * np.uint64(f)
+            low, rng = _narrow(low, rng, c, f)
             while True:
                 shift, rng = _renormalise(low, rng)
                 if not shift:
