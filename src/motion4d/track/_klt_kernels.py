@@ -159,6 +159,34 @@ def _center_spread(values):  # pragma: no cover - compiled
     return np.sqrt(var / n)
 
 
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def load_warp(affine, centers, i):  # pragma: no cover - compiled
+    """Feature i's warp ``x -> c + A x`` from the (N, 4) and (N, 2) buffers (A row-major, c)."""
+    return affine[i, 0], affine[i, 1], affine[i, 2], affine[i, 3], centers[i, 0], centers[i, 1]
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def store_warp(affine, centers, i, a11, a12, a21, a22, cx, cy):  # pragma: no cover - compiled
+    """Write feature i's warp back into the buffers `load_warp` reads."""
+    affine[i, 0] = a11
+    affine[i, 1] = a12
+    affine[i, 2] = a21
+    affine[i, 3] = a22
+    centers[i, 0] = cx
+    centers[i, 1] = cy
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def steepest_descent(gx, gy, ox, oy, out):  # pragma: no cover - compiled
+    """Steepest-descent vector ``(gx ox, gx oy, gy ox, gy oy, gx, gy)`` at offset (ox, oy)."""
+    out[0] = gx * ox
+    out[1] = gx * oy
+    out[2] = gy * ox
+    out[3] = gy * oy
+    out[4] = gx
+    out[5] = gy
+
+
 @numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)
 def track_translation(
     img0,
@@ -329,12 +357,7 @@ def track_affine(
     jv = np.empty(npix, np.float64)
     bb = np.empty(6, np.float64)
     for i in range(n):
-        a11 = affine[i, 0]
-        a12 = affine[i, 1]
-        a21 = affine[i, 2]
-        a22 = affine[i, 3]
-        cx = centers[i, 0]
-        cy = centers[i, 1]
+        a11, a12, a21, a22, cx, cy = load_warp(affine, centers, i)
         st = TRACKED
         diss = np.inf
         sd = 0.0
@@ -392,12 +415,7 @@ def track_affine(
             # once converged, one more pass evaluates the residual at the final parameters
             done = step < epsilon * epsilon
         st = final_status(st, a11, a12, a21, a22, cx, cy, height, width)
-        affine[i, 0] = a11
-        affine[i, 1] = a12
-        affine[i, 2] = a21
-        affine[i, 3] = a22
-        centers[i, 0] = cx
-        centers[i, 1] = cy
+        store_warp(affine, centers, i, a11, a12, a21, a22, cx, cy)
         dissimilarity[i] = diss
         spread[i] = sd
         status[i] = st
@@ -502,12 +520,7 @@ def sample_templates(
                 b = tgrad_y[i, k] * inv
                 tgrad_x[i, k] = a
                 tgrad_y[i, k] = b
-                sdv[0] = a * ox
-                sdv[1] = a * oy
-                sdv[2] = b * ox
-                sdv[3] = b * oy
-                sdv[4] = a
-                sdv[5] = b
+                steepest_descent(a, b, ox, oy, sdv)
                 for r in range(6):
                     for c in range(6):
                         hessian[i, 6 * r + c] += sdv[r] * sdv[c]

@@ -17,7 +17,10 @@ from motion4d.track._klt_kernels import (
     TRACKED,
     compose_inverse_increment,
     final_status,
+    load_warp,
     sample_window,
+    steepest_descent,
+    store_warp,
 )
 
 
@@ -69,12 +72,7 @@ def track_affine_robust(
     hh = np.empty((6, 6), np.float64)
     sdv = np.empty(6, np.float64)
     for i in range(n):
-        a11 = affine[i, 0]
-        a12 = affine[i, 1]
-        a21 = affine[i, 2]
-        a22 = affine[i, 3]
-        cx = centers[i, 0]
-        cy = centers[i, 1]
+        a11, a12, a21, a22, cx, cy = load_warp(affine, centers, i)
         st = TRACKED
         diss = np.inf
         frac = 0.0
@@ -153,12 +151,7 @@ def track_affine_robust(
                         res2 += wk * e * e
                         gx = tgrad_x[i, k]
                         gy = tgrad_y[i, k]
-                        sdv[0] = gx * ox
-                        sdv[1] = gx * oy
-                        sdv[2] = gy * ox
-                        sdv[3] = gy * oy
-                        sdv[4] = gx
-                        sdv[5] = gy
+                        steepest_descent(gx, gy, ox, oy, sdv)
                         for r in range(6):
                             bb[r] += wk * sdv[r] * e
                             for c in range(r, 6):
@@ -189,12 +182,7 @@ def track_affine_robust(
             )
             done = step < epsilon * epsilon
         st = final_status(st, a11, a12, a21, a22, cx, cy, height, width)
-        affine[i, 0] = a11
-        affine[i, 1] = a12
-        affine[i, 2] = a21
-        affine[i, 3] = a22
-        centers[i, 0] = cx
-        centers[i, 1] = cy
+        store_warp(affine, centers, i, a11, a12, a21, a22, cx, cy)
         dissimilarity[i] = diss
         inlier_fraction[i] = frac
         spread[i] = sd
