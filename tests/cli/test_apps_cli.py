@@ -70,10 +70,7 @@ def test_describe_run_dir_needs_the_video(clip, tmp_path, capsys):
 
 def test_index_and_query(tmp_path, capsys):
     video = make_object_video(num_objects=1, num_shots=2, shot_length=3, rng=1)
-    frames = tmp_path / "frames"
-    frames.mkdir()
-    for t, f in enumerate(video.frames):
-        write_image(frames / f"{t:03d}.png", f)
+    frames = write_frames(tmp_path / "frames", video.frames)
     write_image(tmp_path / "q.png", video.queries[0])
     index = tmp_path / "i.npz"
     assert run(["index", str(frames), "-o", str(index)]) == 0, capsys.readouterr().err

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from cli_clips import write_frames
 
 import motion4d.cli.track  # noqa: F401  (registers the command)
 from motion4d.cli import run
@@ -32,10 +33,7 @@ def test_track_writes_npz_and_overlay(tmp_path, video, method, capsys):
 
 def test_particles_on_an_image_folder(tmp_path, capsys):
     seq = make_layered_sequence(height=40, width=48, num_frames=3, rng=2)
-    d = tmp_path / "frames"
-    d.mkdir()
-    for i, f in enumerate(seq.frames):
-        write_image(d / f"{i:03d}.png", f)
+    d = write_frames(tmp_path / "frames", seq.frames)
     out = tmp_path / "p.npz"
     rc = run(
         [
