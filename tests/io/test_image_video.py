@@ -95,6 +95,23 @@ def test_image_folder_and_glob_stream_in_order(tmp_path):
     assert len(list(read_frames(str(tmp_path / "f0[01].png")))) == 2
 
 
+def test_an_image_folder_lists_the_same_files_for_video_and_sfm(tmp_path):
+    from motion4d.io.image import image_files
+    from motion4d.sfm._common import list_images
+
+    for name, v, shape in (
+        ("b.ppm", 0.2, (4, 5, 3)),
+        ("a.png", 0.1, (4, 5)),
+        ("c.PGM", 0.3, (4, 5)),
+    ):
+        write_image(tmp_path / name, np.full(shape, v, np.float32))
+    (tmp_path / "notes.txt").write_text("not an image")
+    (tmp_path / "d.png").mkdir()  # a folder, not an image file
+    assert [p.name for p in image_files(tmp_path)] == ["a.png", "b.ppm", "c.PGM"]
+    assert list_images(tmp_path) == ["a.png", "b.ppm", "c.PGM"]
+    assert [int(f[0, 0, 0]) for f in read_frames(tmp_path)] == [26, 51, 77]
+
+
 def test_reader_errors(tmp_path):
     with pytest.raises(FileNotFoundError):
         VideoReader(tmp_path / "missing.mp4")

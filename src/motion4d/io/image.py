@@ -22,6 +22,17 @@ __all__ = [
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp")
 
 
+def image_files(folder: str | os.PathLike[str]) -> list[Path]:
+    """The image files of a folder (suffix in `IMAGE_EXTENSIONS`, any case), sorted by name.
+
+    The one listing of an image folder: the frames of `motion4d.io.VideoReader` and the
+    images `motion4d.sfm` hands to COLMAP.
+    """
+    return sorted(
+        p for p in Path(folder).iterdir() if p.suffix.lower() in IMAGE_EXTENSIONS and p.is_file()
+    )
+
+
 def read_image(path: str | os.PathLike[str], *, gray: bool = False) -> np.ndarray:
     """Read an image file as float32 in [0, 1].
 

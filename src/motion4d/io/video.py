@@ -18,7 +18,7 @@ from types import TracebackType
 import numpy as np
 
 from motion4d.io.atomic import check_output_path
-from motion4d.io.image import IMAGE_EXTENSIONS, read_image
+from motion4d.io.image import IMAGE_EXTENSIONS, image_files, read_image
 
 __all__ = ["VIDEO_EXTENSIONS", "VideoReader", "VideoWriter", "read_frames"]
 
@@ -88,9 +88,7 @@ class VideoReader:
         self._files: list[Path] = []
         if path.is_dir():
             self.kind = "images"
-            self._files = sorted(
-                p for p in path.iterdir() if p.suffix.lower() in IMAGE_EXTENSIONS and p.is_file()
-            )
+            self._files = image_files(path)
         elif path.is_file():
             if path.suffix.lower() in IMAGE_EXTENSIONS:
                 raise ValueError(

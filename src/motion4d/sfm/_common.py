@@ -78,14 +78,13 @@ class SfMResult:
         return len(self.cameras)
 
 
-_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp")
-
-
 def list_images(root: Path) -> list[str]:
-    """Image files of a folder, sorted by name."""
+    """Names of the image files of a folder (`motion4d.io.image.image_files`), sorted."""
+    from motion4d.io.image import image_files
+
     if not root.is_dir():
         raise FileNotFoundError(f"no such image folder: {str(root)!r}")
-    return sorted(p.name for p in root.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)
+    return [p.name for p in image_files(root)]
 
 
 def check_image_sizes(root: Path, names: Sequence[str]) -> None:
