@@ -100,20 +100,8 @@ def test_errors_one_line_exit_2(scene, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("model", ["dynamic3d", "gauss4d"])
-def test_dynamic_models_fit_render_export(model, tmp_path):
-    root = tmp_path / "dyn"
-    args = ["synth-scene", "-o", str(root), "--scene", "rigid", "--views", "2"]
-    assert run([*args, "--frames", "2", "--size", "16"]) == 0
-    out = tmp_path / "model"
-    assert run(["fit4d", str(root), "-o", str(out), "--model", model, "--iters", "12"]) == 0
-    traj = np.load(out / "trajectories.npz")
-    assert traj["means"].shape[0] == len(traj["times"]) == 2
-    assert np.isfinite(traj["means"]).all()
-    renders = tmp_path / "renders"
-    test = root / "transforms_test.json"
-    assert run(["render4d", str(out), "--transforms", str(test), "-o", str(renders)]) == 0
-    frames = json.loads(test.read_text())["frames"]
-    assert all((renders / (fr["file_path"][2:] + ".png")).is_file() for fr in frames)
+def test_dynamic_models_fit_render_export(model, tmp_path, fit_render_4d):
+    out, _ = fit_render_4d(model, 12)
     seq = tmp_path / "seq"
     code = run(
         ["export4d", str(out), "-o", str(seq), "--format", "ply-sequence", "--num-times", "3"]
