@@ -168,23 +168,14 @@ def load_warp(affine, centers, i):  # pragma: no cover - compiled
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def store_warp(affine, centers, i, a11, a12, a21, a22, cx, cy):  # pragma: no cover - compiled
     """Write feature i's warp back into the buffers `load_warp` reads."""
-    affine[i, 0] = a11
-    affine[i, 1] = a12
-    affine[i, 2] = a21
-    affine[i, 3] = a22
-    centers[i, 0] = cx
-    centers[i, 1] = cy
+    affine[i, 0], affine[i, 1], affine[i, 2], affine[i, 3] = a11, a12, a21, a22
+    centers[i, 0], centers[i, 1] = cx, cy
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def steepest_descent(gx, gy, ox, oy, out):  # pragma: no cover - compiled
     """Steepest-descent vector ``(gx ox, gx oy, gy ox, gy oy, gx, gy)`` at offset (ox, oy)."""
-    out[0] = gx * ox
-    out[1] = gx * oy
-    out[2] = gy * ox
-    out[3] = gy * oy
-    out[4] = gx
-    out[5] = gy
+    out[0], out[1], out[2], out[3], out[4], out[5] = gx * ox, gx * oy, gy * ox, gy * oy, gx, gy
 
 
 @numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)
