@@ -122,6 +122,21 @@ def test_panoptic_layout(tmp_path):
     assert half.images.shape == (6, 12, 16, 3) and half.cameras[0].K[0, 0] == pytest.approx(10)
 
 
+def test_transforms_and_panoptic_files_fail_alike(tmp_path):
+    for read, name, what in (
+        (read_transforms, "transforms_train.json", "transforms file"),
+        (read_panoptic, "train_meta.json", "meta file"),
+    ):
+        with pytest.raises(FileNotFoundError, match=f"no such {what}"):
+            read(tmp_path / name)
+        (tmp_path / name).write_text("[1, 2]")
+        with pytest.raises(ValueError, match="must hold a JSON object; got list"):
+            read(tmp_path / name)
+        (tmp_path / name).write_text("{")
+        with pytest.raises(ValueError, match="not valid JSON"):
+            read(tmp_path / name)
+
+
 def test_panoptic_lists_must_agree(tmp_path):
     meta = _panoptic(tmp_path)
     meta["fn"] = meta["fn"][:2]

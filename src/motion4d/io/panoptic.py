@@ -19,13 +19,12 @@ References
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
 import numpy as np
 
-from motion4d.io.scene import SceneFrame, SceneSplit, safe_path
+from motion4d.io.scene import SceneFrame, SceneSplit, read_json_object, safe_path
 from motion4d.types import Camera
 
 __all__ = ["read_panoptic", "read_panoptic_points"]
@@ -64,14 +63,7 @@ def read_panoptic(path: str | os.PathLike[str], *, check_images: bool = True) ->
         not finite / rigid, or a path leaves the scene folder.
     """
     p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"no such meta file: {str(p)!r}")
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ValueError(f"{str(p)!r} is not valid JSON: {err}") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{str(p)!r} must hold a JSON object")
+    data = read_json_object(p, "meta file")
     for key in ("w", "h", "k", "w2c", "fn", "cam_id"):
         if key not in data:
             raise ValueError(f"{p.name} is missing the key {key!r}")

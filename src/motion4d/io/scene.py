@@ -132,6 +132,23 @@ def _number(value: object, what: str) -> float:
     return v
 
 
+def read_json_object(path: Path, what: str) -> dict[str, Any]:
+    """The JSON object of a UTF-8 file, the one reading of the scene formats' JSON files.
+
+    Raises FileNotFoundError (``no such <what>``) if the file is missing, ValueError if
+    it is not valid JSON or holds something other than an object.
+    """
+    if not path.is_file():
+        raise FileNotFoundError(f"no such {what}: {str(path)!r}")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{str(path)!r} is not valid JSON: {err}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{str(path)!r} must hold a JSON object; got {type(data).__name__}")
+    return data
+
+
 def safe_path(root: Path, rel: str, where: str) -> Path:
     """`rel` resolved under the scene folder `root`; ValueError if it would escape it."""
     q = Path(rel)
@@ -246,14 +263,7 @@ def read_transforms(
         path leaves the scene folder.
     """
     p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"no such transforms file: {str(p)!r}")
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ValueError(f"{str(p)!r} is not valid JSON: {err}") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{str(p)!r} must hold a JSON object; got {type(data).__name__}")
+    data = read_json_object(p, "transforms file")
     frames_in = data.get("frames")
     if not isinstance(frames_in, list) or not frames_in:
         raise ValueError(f"{str(p)!r} must have a non-empty 'frames' list")
