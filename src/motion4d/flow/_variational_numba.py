@@ -217,9 +217,20 @@ def _irls_sor(
 _BISECTIONS = 16
 
 
-@njit(cache=True, fastmath=True)
-def _weighted_select(vals: np.ndarray, wts: np.ndarray, n: int, half: float) -> float:
-    """Smallest of ``vals[:n]`` whose cumulative weight (values ascending) reaches `half`.
+@njit(cache=True, fastmath=True, inline="always")
+def _weighted_count(vals: np.ndarray, wts: np.ndarray, n: int, t: float) -> float:
+    """``sum(wts[:n][vals[:n] <= t])``, written as a product so that it vectorises."""
+    s = np.float32(0.0)
+    for j in range(n):
+        s += wts[j] * np.float32(vals[j] <= t)
+    return s
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _weighted_select(
+    vals: np.ndarray, wts: np.ndarray, n: int, half: float, lo: float, hi: float
+) -> float:
+    """Smallest of ``vals[:n]`` (range [lo, hi]) whose cumulative weight reaches `half`.
 
     Bisection on the value: ``W(t) = sum(wts[vals <= t])`` is monotone, so the answer is
     the smallest value above the last ``t`` with ``W(t) < half``. Each step is a
@@ -227,12 +238,6 @@ def _weighted_select(vals: np.ndarray, wts: np.ndarray, n: int, half: float) -> 
     answer unless two values are closer than range / 2^_BISECTIONS (then the smaller of
     them is returned, an error below 2e-5 of the window's range).
     """
-    lo = vals[0]
-    hi = vals[0]
-    for j in range(1, n):
-        v = vals[j]
-        lo = min(lo, v)
-        hi = max(hi, v)
     if lo == hi:
         return lo
     h32 = np.float32(half)
@@ -250,17 +255,8 @@ def _weighted_select(vals: np.ndarray, wts: np.ndarray, n: int, half: float) -> 
     best = hi
     for j in range(n):
         v = vals[j]
-        if v > lo and v < best:
-            best = v
+        best = min(best, v if v > lo else best)
     return best
-
-
-@njit(cache=True, fastmath=True)
-def _weighted_count(vals: np.ndarray, wts: np.ndarray, n: int, t: float) -> float:
-    s = np.float32(0.0)
-    for j in range(n):
-        s += wts[j] if vals[j] <= t else np.float32(0.0)
-    return s
 
 
 @njit(cache=True, fastmath=True, parallel=True)
@@ -278,7 +274,9 @@ def _weighted_median_flow(
     Weight of neighbour j for pixel i:
     ``exp(-|i - j|^2 / (2 sigma_spatial^2) - (g_i - g_j)^2 / (2 sigma_intensity^2)) * o_j / o_i``
     (Sun, Roth and Black 2014, Eq. 8), the intensity factor tabulated at 1/4 grey-level
-    steps. Pixels outside `mask` keep their input value. Rows run in parallel.
+    steps. Pixels outside `mask` keep their input value. One pass over the window
+    gathers the weights and both components with their ranges; each component's median
+    is then found by `_weighted_select`. Rows run in parallel.
     """
     h, w, _ = flow.shape
     out = flow.copy()
@@ -298,7 +296,8 @@ def _weighted_median_flow(
         intensity[j] = np.exp(-dg * dg * inv_i)
     for y in prange(h):
         wts = np.empty(n, np.float32)
-        vals = np.empty(n, np.float32)
+        us = np.empty(n, np.float32)
+        vs = np.empty(n, np.float32)
         for x in range(w):
             if not mask[y, x]:
                 continue
@@ -306,21 +305,27 @@ def _weighted_median_flow(
             inv_oi = np.float32(1.0) / occlusion[y, x]
             k = 0
             total = np.float32(0.0)
+            ulo = uhi = flow[y, x, 0]
+            vlo = vhi = flow[y, x, 1]
             for yy in range(max(0, y - radius), min(h, y + radius + 1)):
                 for xx in range(max(0, x - radius), min(w, x + radius + 1)):
-                    j = int(abs(guide[yy, xx] - gi) * 4.0 + 0.5)
+                    j = int(abs(guide[yy, xx] - gi) * np.float32(4.0) + np.float32(0.5))
                     if j > levels:
                         j = levels
                     wt = spatial[yy - y + radius, xx - x + radius] * intensity[j]
                     wt *= occlusion[yy, xx] * inv_oi
                     wts[k] = wt
                     total += wt
+                    a = flow[yy, xx, 0]
+                    b = flow[yy, xx, 1]
+                    us[k] = a
+                    vs[k] = b
+                    ulo = min(ulo, a)
+                    uhi = max(uhi, a)
+                    vlo = min(vlo, b)
+                    vhi = max(vhi, b)
                     k += 1
-            for c in range(2):
-                k = 0
-                for yy in range(max(0, y - radius), min(h, y + radius + 1)):
-                    for xx in range(max(0, x - radius), min(w, x + radius + 1)):
-                        vals[k] = flow[yy, xx, c]
-                        k += 1
-                out[y, x, c] = _weighted_select(vals, wts, k, 0.5 * total)
+            half = np.float32(0.5) * total
+            out[y, x, 0] = _weighted_select(us, wts, k, half, ulo, uhi)
+            out[y, x, 1] = _weighted_select(vs, wts, k, half, vlo, vhi)
     return out
