@@ -12,16 +12,21 @@ from numba import njit, prange
 
 @njit(cache=True, fastmath=True, inline="always")
 def _rof_primal(image, px, py, th, g):  # pragma: no cover - numba
-    """Write the primal ``g = image + theta * div p`` (negative adjoint of forward differences)."""
+    """Write the primal ``g = image + theta * div p`` (negative adjoint of forward differences).
+
+    The first row and column are handled apart so that the inner loops have no branch.
+    """
     h, w = image.shape
     for y in prange(h):
-        for x in range(w):
-            d = px[y, x] + py[y, x]
-            if x > 0:
-                d -= px[y, x - 1]
-            if y > 0:
-                d -= py[y - 1, x]
-            g[y, x] = image[y, x] + th * d
+        up = py[y - 1, 0] if y > 0 else np.float32(0.0)
+        g[y, 0] = image[y, 0] + th * (px[y, 0] + py[y, 0] - up)
+        if y > 0:
+            for x in range(1, w):
+                d = px[y, x] - px[y, x - 1] + py[y, x] - py[y - 1, x]
+                g[y, x] = image[y, x] + th * d
+        else:
+            for x in range(1, w):
+                g[y, x] = image[y, x] + th * (px[y, x] - px[y, x - 1] + py[y, x])
 
 
 @njit(cache=True, fastmath=True, parallel=True)
@@ -31,6 +36,8 @@ def _rof_dual(image: np.ndarray, theta: float, num_iter: int) -> np.ndarray:
     Minimises ``TV(s) + |s - image|^2 / (2 theta)`` through its dual:
     ``s = image + theta * div p`` with ``|p| <= 1``, step ``1 / (4 theta)``,
     forward differences for the gradient and their negative adjoint for the divergence.
+    The last column of ``p_x`` and the last row of ``p_y`` stay 0 (Neumann boundary);
+    the loops treat them apart so that the inner loops have no branch.
     """
     h, w = image.shape
     px = np.zeros((h, w), np.float32)
@@ -38,21 +45,23 @@ def _rof_dual(image: np.ndarray, theta: float, num_iter: int) -> np.ndarray:
     g = np.empty((h, w), np.float32)
     step = np.float32(1.0 / (4.0 * theta))
     th = np.float32(theta)
+    one = np.float32(1.0)
     for _ in range(num_iter):
         _rof_primal(image, px, py, th, g)
         for y in prange(h):
-            for x in range(w):
-                gx = g[y, x + 1] - g[y, x] if x < w - 1 else np.float32(0.0)
-                gy = g[y + 1, x] - g[y, x] if y < h - 1 else np.float32(0.0)
-                qx = px[y, x] + step * gx
-                qy = py[y, x] + step * gy
-                n = np.sqrt(qx * qx + qy * qy)
-                if n > 1.0:
-                    qx /= n
-                    qy /= n
-                # the last column / row of p stays 0 (Neumann boundary)
-                px[y, x] = qx if x < w - 1 else np.float32(0.0)
-                py[y, x] = qy if y < h - 1 else np.float32(0.0)
+            if y < h - 1:
+                for x in range(w - 1):
+                    qx = px[y, x] + step * (g[y, x + 1] - g[y, x])
+                    qy = py[y, x] + step * (g[y + 1, x] - g[y, x])
+                    n = max(one, np.sqrt(qx * qx + qy * qy))
+                    px[y, x] = qx / n
+                    py[y, x] = qy / n
+                qy = py[y, w - 1] + step * (g[y + 1, w - 1] - g[y, w - 1])
+                py[y, w - 1] = qy / max(one, abs(qy))
+            else:
+                for x in range(w - 1):
+                    qx = px[y, x] + step * (g[y, x + 1] - g[y, x])
+                    px[y, x] = qx / max(one, abs(qx))
     _rof_primal(image, px, py, th, g)
     return g
 
