@@ -303,6 +303,9 @@ def _weighted_median_flow(
     for j in range(levels + 1):
         dg = j / 4.0
         intensity[j] = np.exp(-dg * dg * inv_i)
+    four = np.float32(4.0)
+    half_step = np.float32(0.5)
+    top = np.uint32(levels)
     for y in prange(h):
         wts = np.empty(n, np.float32)
         us = np.empty(n, np.float32)
@@ -318,10 +321,10 @@ def _weighted_median_flow(
             vlo = vhi = flow[y, x, 1]
             for yy in range(max(0, y - radius), min(h, y + radius + 1)):
                 for xx in range(max(0, x - radius), min(w, x + radius + 1)):
-                    j = int(abs(guide[yy, xx] - gi) * np.float32(4.0) + np.float32(0.5))
-                    if j > levels:
-                        j = levels
-                    wt = spatial[yy - y + radius, xx - x + radius] * intensity[j]
+                    # unsigned indices: no negative-index wraparound in the inner loop
+                    j = min(np.uint32(abs(guide[yy, xx] - gi) * four + half_step), top)
+                    wt = spatial[np.uint32(yy - y + radius), np.uint32(xx - x + radius)]
+                    wt *= intensity[j]
                     wt *= occlusion[yy, xx] * inv_oi
                     wts[k] = wt
                     total += wt
