@@ -19,9 +19,6 @@ from motion4d.flow.warp import resize_flow
 
 __all__ = ["FAST_PARAMS", "VariationalFlowParams", "flow_fast", "flow_variational"]
 
-import os
-
-_FREE = int(os.environ.get("FLOWLD_FREE", "1"))
 _DERIVATIVE = np.array([[1.0, -8.0, 0.0, 8.0, -1.0]], np.float32) / np.float32(12.0)
 
 
