@@ -66,7 +66,7 @@ def _rof_dual(image: np.ndarray, theta: float, num_iter: int) -> np.ndarray:
     return g
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, error_model="numpy")
 def _penalty_weight(r2: float, alpha: float, epsilon2: float, exponent: float) -> float:
     """IRLS weight rho'(x) / x of the GNC-blended penalty at ``x^2 = r2``.
 
@@ -114,7 +114,7 @@ def _sor_row(y, s, w, cf, eo, uo, vo, ui, vi, om):
         vi[yp, i] += om * (nv - vi[yp, i])
 
 
-@njit(cache=True, fastmath=True, parallel=True)
+@njit(cache=True, fastmath=True, parallel=True, error_model="numpy")
 def _irls_sor(
     ix: np.ndarray,
     iy: np.ndarray,
@@ -190,14 +190,14 @@ def _irls_sor(
                 uo = u_black if colour == 0 else u_red
                 vo = v_black if colour == 0 else v_red
                 s = (y + colour) % 2
-                for i in range(1, (w - s + 1) // 2 + 1):
-                    x = s + 2 * i - 2
-                    if x < w - 1:
-                        a = uo[y + 1, i + s] - ui[y + 1, i]
-                        b = vo[y + 1, i + s] - vi[y + 1, i]
-                        cf[5, y + 1, i] = lam32 * _penalty_weight(a * a, al, eps2, ex)
-                        cf[6, y + 1, i] = lam32 * _penalty_weight(b * b, al, eps2, ex)
-                    if y < h - 1:
+                # edges to the right (all pixels but one in the last column)
+                for i in range(1, (w - s) // 2 + 1):
+                    a = uo[y + 1, i + s] - ui[y + 1, i]
+                    b = vo[y + 1, i + s] - vi[y + 1, i]
+                    cf[5, y + 1, i] = lam32 * _penalty_weight(a * a, al, eps2, ex)
+                    cf[6, y + 1, i] = lam32 * _penalty_weight(b * b, al, eps2, ex)
+                if y < h - 1:  # edges below
+                    for i in range(1, (w - s + 1) // 2 + 1):
                         a = uo[y + 2, i] - ui[y + 1, i]
                         b = vo[y + 2, i] - vi[y + 1, i]
                         cf[7, y + 1, i] = lam32 * _penalty_weight(a * a, al, eps2, ex)
