@@ -217,10 +217,11 @@ def _reference_match_terms(u0, v0, mu, mv, mw, eps):
     return scipy.sparse.diags(diag), rhs
 
 
+@pytest.mark.parametrize("shape", [(9, 11), (8, 10)])
 @pytest.mark.parametrize("alpha", [1.0, 0.5, 0.0])
-def test_irls_sor_matches_direct_solve(alpha):
+def test_irls_sor_matches_direct_solve(alpha, shape):
     rng = np.random.default_rng(1)
-    h, w = 9, 11
+    h, w = shape
     ix, iy, it = (rng.normal(0, 20, (h, w)).astype(np.float32) for _ in range(3))
     u0, v0 = (rng.normal(0, 0.3, (h, w)).astype(np.float32) for _ in range(2))
     du = np.zeros((h, w), np.float32)
@@ -236,6 +237,63 @@ def test_irls_sor_matches_direct_solve(alpha):
     n = h * w
     np.testing.assert_allclose(du.ravel(), ref[:n], atol=2e-3, rtol=1e-3)
     np.testing.assert_allclose(dv.ravel(), ref[n:], atol=2e-3, rtol=1e-3)
+
+
+def _reference_red_black_sor(ix, iy, it, u0, v0, lam, alpha, eps, a, num_sor, omega):
+    """`num_sor` red-black 2 x 2 block SOR sweeps from (u0, v0), weights frozen there."""
+    h, w = ix.shape
+
+    def weight(r2):
+        return alpha * 2.0 + (1 - alpha) * 2.0 * a * (r2 + eps * eps) ** (a - 1.0)
+
+    uu, vv = u0.astype(float), v0.astype(float)
+    eu = np.zeros((h, w + 1))  # eu[y, x + 1]: edge (y, x) - (y, x + 1); 0 off the grid
+    ev = np.zeros((h, w + 1))
+    su = np.zeros((h + 1, w))  # su[y + 1, x]: edge (y, x) - (y + 1, x)
+    sv = np.zeros((h + 1, w))
+    eu[:, 1:w] = lam * weight(np.diff(uu, axis=1) ** 2)
+    ev[:, 1:w] = lam * weight(np.diff(vv, axis=1) ** 2)
+    su[1:h, :] = lam * weight(np.diff(uu, axis=0) ** 2)
+    sv[1:h, :] = lam * weight(np.diff(vv, axis=0) ** 2)
+    wd = weight(it.astype(float) ** 2)  # the residual at zero increment is It
+    itp = it - ix * u0 - iy * v0
+    for _ in range(num_sor):
+        for colour in (0, 1):
+            for y in range(h):
+                for x in range(w):
+                    if (x + y) % 2 != colour:
+                        continue
+                    nb = [(y, x - 1, eu[y, x], ev[y, x]), (y, x + 1, eu[y, x + 1], ev[y, x + 1])]
+                    nb += [(y - 1, x, su[y, x], sv[y, x]), (y + 1, x, su[y + 1, x], sv[y + 1, x])]
+                    nb = [(q, r, cu, cv) for q, r, cu, cv in nb if 0 <= q < h and 0 <= r < w]
+                    gx, gy = float(ix[y, x]), float(iy[y, x])
+                    a11 = wd[y, x] * gx * gx + sum(cu for _, _, cu, _ in nb)
+                    a22 = wd[y, x] * gy * gy + sum(cv for _, _, _, cv in nb)
+                    a12 = wd[y, x] * gx * gy
+                    b1 = -wd[y, x] * gx * itp[y, x] + sum(cu * uu[q, r] for q, r, cu, _ in nb)
+                    b2 = -wd[y, x] * gy * itp[y, x] + sum(cv * vv[q, r] for q, r, _, cv in nb)
+                    det = a11 * a22 - a12 * a12
+                    uu[y, x] += omega * ((a22 * b1 - a12 * b2) / det - uu[y, x])
+                    vv[y, x] += omega * ((a11 * b2 - a12 * b1) / det - vv[y, x])
+    return uu - u0, vv - v0
+
+
+@pytest.mark.parametrize("shape", [(7, 9), (6, 8), (5, 10), (8, 7)])
+def test_irls_sor_sweeps_match_reference_red_black_sor(shape):
+    # the kernel sweeps colour-compacted arrays: its iterates must be those of the
+    # plain red-black block SOR for odd and even sizes alike
+    rng = np.random.default_rng(sum(shape))
+    h, w = shape
+    ix, iy, it = (rng.normal(0, 20, (h, w)).astype(np.float32) for _ in range(3))
+    u0, v0 = (rng.normal(0, 0.3, (h, w)).astype(np.float32) for _ in range(2))
+    du = np.zeros((h, w), np.float32)
+    dv = np.zeros((h, w), np.float32)
+    none = np.zeros((1, 1), np.float32)
+    _irls_sor(ix, iy, it, u0, v0, du, dv, 3.0, 0.5, 1e-3, 0.45, 1, 4, 1.9, none, none, none, 0.5)
+    ref_u, ref_v = _reference_red_black_sor(ix, iy, it, u0, v0, 3.0, 0.5, 1e-3, 0.45, 4, 1.9)
+    scale = max(np.abs(ref_u).max(), np.abs(ref_v).max())
+    np.testing.assert_allclose(du, ref_u, atol=1e-5 * scale, rtol=1e-4)
+    np.testing.assert_allclose(dv, ref_v, atol=1e-5 * scale, rtol=1e-4)
 
 
 def test_irls_sor_with_matching_term_matches_direct_solve():
@@ -295,9 +353,11 @@ def _reference_rof(image, theta, num_iter):
     return image + theta * div(px, py)
 
 
-def test_rof_kernel_matches_reference():
+@pytest.mark.parametrize("shape", [(13, 17), (12, 16), (1, 9), (9, 1)])
+def test_rof_kernel_matches_reference(shape):
+    # the kernel treats the first / last rows and columns apart: odd, even and thin sizes
     rng = np.random.default_rng(2)
-    img = rng.uniform(-1, 1, (13, 17)).astype(np.float32)
+    img = rng.uniform(-1, 1, shape).astype(np.float32)
     out = _rof_dual(img, 0.125, 25)
     np.testing.assert_allclose(out, _reference_rof(img.astype(float), 0.125, 25), atol=1e-4)
 
