@@ -8,7 +8,7 @@ scikit-image (TV-L1, ILK) on gray frame10 -> frame11 of each Middlebury sequence
 a small textured object moving 40 px (beyond what coarse-to-fine warping can follow): a
 check that nothing is tuned to the few Middlebury pairs. Prints markdown
 tables of mean EPE, AAE (Baker et al., IJCV 2011), Fl (KITTI: EPE > 3 px and > 5 % of the
-true magnitude) and seconds per pair, overall and per sequence.
+true magnitude) and seconds per pair (wall and CPU), overall and per sequence.
 
 Example::
 
@@ -160,32 +160,39 @@ def small_object_pairs(count: int, *, shift: float = 40.0) -> list[tuple[str, np
 # ---------------------------------------------------------------------------- runner
 def evaluate(
     methods: dict[str, FlowFn], pairs: list, *, repeat: int = 1
-) -> dict[str, dict[str, tuple[float, float, float, float]]]:
-    results: dict[str, dict[str, tuple[float, float, float, float]]] = {}
+) -> dict[str, dict[str, tuple[float, float, float, float, float]]]:
+    """Per method and pair: EPE, AAE, Fl (%), best wall and best CPU seconds of `repeat`.
+
+    CPU seconds (`time.process_time`, all threads of the process) are the fairer speed
+    measure on a shared machine, whose load stretches wall time.
+    """
+    results: dict[str, dict[str, tuple[float, float, float, float, float]]] = {}
     for name, fn in methods.items():
         a0, b0 = pairs[0][1], pairs[0][2]
         fn(a0[:64, :64].copy(), b0[:64, :64].copy())  # warm-up (numba compilation, caches)
         results[name] = {}
         for seq, a, b, gt in pairs:
-            best = np.inf
+            best = best_cpu = np.inf
             for _ in range(repeat):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 flow = np.asarray(fn(a, b), np.float32)
                 best = min(best, time.perf_counter() - t0)
+                best_cpu = min(best_cpu, time.process_time() - c0)
             err = evaluate_flow(flow, gt)
-            results[name][seq] = (err.epe, err.aae, 100.0 * err.fl, best)
+            results[name][seq] = (err.epe, err.aae, 100.0 * err.fl, best, best_cpu)
         print(f"  done {name}", file=sys.stderr, flush=True)
     return results
 
 
 def table(results: dict, seqs: list[str], title: str) -> str:
-    head = "| method | mean EPE | mean AAE (deg) | Fl (%) | s / pair | "
+    head = "| method | mean EPE | mean AAE (deg) | Fl (%) | s / pair | CPU s / pair | "
     head += " | ".join(f"{s} EPE" for s in seqs) + " |"
-    lines = [f"### {title}", "", head, "|" + "---|" * (5 + len(seqs))]
+    lines = [f"### {title}", "", head, "|" + "---|" * (6 + len(seqs))]
     for name, per in results.items():
         vals = np.array([per[s] for s in seqs])
         cells = [f"{vals[:, 0].mean():.3f}", f"{vals[:, 1].mean():.2f}"]
         cells += [f"{vals[:, 2].mean():.2f}", f"{vals[:, 3].mean():.3f}"]
+        cells += [f"{vals[:, 4].mean():.3f}"]
         cells += [f"{per[s][0]:.3f}" for s in seqs]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
