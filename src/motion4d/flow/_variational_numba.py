@@ -114,6 +114,25 @@ def _sor_row(y, s, w, cf, eo, uo, vo, ui, vi, om):
         vi[yp, i] += om * (nv - vi[yp, i])
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def _colour_copy(full, red, black, to_colours):  # pragma: no cover - numba
+    """Copy a (h, w) array into its colour-compacted halves or back (`to_colours` False).
+
+    Pixel (y, x) of colour ``(x + y) % 2`` (0 red, 1 black) is ``[y + 1, x // 2 + 1]`` of
+    its half (one pixel of zero padding all round).
+    """
+    h, w = full.shape
+    for y in prange(h):
+        for colour in range(2):
+            half = red if colour == 0 else black
+            s = (y + colour) % 2
+            for i in range(1, (w - s + 1) // 2 + 1):
+                if to_colours:
+                    half[y + 1, i] = full[y, s + 2 * i - 2]
+                else:
+                    full[y, s + 2 * i - 2] = half[y + 1, i]
+
+
 @njit(cache=True, fastmath=True, parallel=True, error_model="numpy")
 def _irls_sor(
     ix: np.ndarray,
@@ -172,15 +191,8 @@ def _irls_sor(
     v_black = np.zeros((h + 2, half_w), np.float32)
     matched = mw.shape[0] == h and mw.shape[1] == w
     meps2 = np.float32(match_epsilon * match_epsilon)
-    for y in prange(h):
-        for colour in range(2):
-            ui = u_red if colour == 0 else u_black
-            vi = v_red if colour == 0 else v_black
-            s = (y + colour) % 2
-            for i in range(1, (w - s + 1) // 2 + 1):
-                x = s + 2 * i - 2
-                ui[y + 1, i] = u0[y, x] + du[y, x]
-                vi[y + 1, i] = v0[y, x] + dv[y, x]
+    _colour_copy(u0 + du, u_red, u_black, True)
+    _colour_copy(v0 + dv, v_red, v_black, True)
     for _ in range(num_linear):
         for y in prange(h):
             for colour in range(2):
@@ -251,15 +263,10 @@ def _irls_sor(
                 _sor_row(y, y % 2, w, red, black, u_black, v_black, u_red, v_red, om)
             for y in prange(h):
                 _sor_row(y, (y + 1) % 2, w, black, red, u_red, v_red, u_black, v_black, om)
-    for y in prange(h):
-        for colour in range(2):
-            ui = u_red if colour == 0 else u_black
-            vi = v_red if colour == 0 else v_black
-            s = (y + colour) % 2
-            for i in range(1, (w - s + 1) // 2 + 1):
-                x = s + 2 * i - 2
-                du[y, x] = ui[y + 1, i] - u0[y, x]
-                dv[y, x] = vi[y + 1, i] - v0[y, x]
+    _colour_copy(du, u_red, u_black, False)
+    _colour_copy(dv, v_red, v_black, False)
+    du -= u0
+    dv -= v0
 
 
 _BISECTIONS = 16
