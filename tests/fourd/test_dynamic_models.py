@@ -268,3 +268,25 @@ def test_gauss4d_temporal_means_move_at_lr_time(blob_scene):
     moved = np.abs(fast.params["means"][:, 3].numpy() - t0)
     # Adam moves a consistently pushed parameter about lr per step: up to 20 x 0.05
     assert moved.max() > 0.3
+
+
+def test_neighbour_rotations_recover_each_part_rigid_motion():
+    # two clusters far apart, each moved by its own rotation and translation: every
+    # centre gets its own cluster's rotation (neighbours never cross the gap)
+    from motion4d.fourd.dynamic3d import neighbour_graph, neighbour_rotations
+    from motion4d.geometry.rotations import quat_to_matrix, rotvec_to_quat
+
+    rng = np.random.default_rng(1)
+    gap = np.array([5.0, 0.0, 0.0])
+    a, b = rng.normal(0, 0.2, (80, 3)), rng.normal(0, 0.2, (80, 3)) + gap
+    qa, qb = rotvec_to_quat([0.0, 0.0, 0.4]), rotvec_to_quat([0.3, -0.2, 0.0])
+    moved = np.vstack([a @ quat_to_matrix(qa).T + 0.1, (b - gap) @ quat_to_matrix(qb).T])
+    nb, w = neighbour_graph(np.vstack([a, b]), 10)
+    q = neighbour_rotations(torch.tensor(np.vstack([a, b])), torch.tensor(moved), nb, w)
+    np.testing.assert_allclose(q[:80].numpy(), np.tile(qa, (80, 1)), atol=1e-5)
+    np.testing.assert_allclose(q[80:].numpy(), np.tile(qb, (80, 1)), atol=1e-5)
+
+
+def test_dynamic3d_rejects_unknown_rotation_init(blob_scene):
+    with pytest.raises(ValueError, match="rotation_init"):
+        MODELS.get("dynamic3d").function.fit(blob_scene[0], iters=2, rotation_init="guess")

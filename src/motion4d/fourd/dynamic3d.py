@@ -42,9 +42,16 @@ the second time, 94 % by the last; ``benchmarks/RESULTS.md``). By default
 (``motion_init="flow"``) each later time therefore starts from the previous centres
 moved by the optical flow of every camera seen at both times, lifted to 3D by least
 squares over the cameras (`motion4d.fourd.flow_lift.lift_flow`, scene flow from optical
-flow as in Vedula et al. [2]_), with constant velocity kept for the rotations and for
-centres that no camera sees (hidden centres take their neighbours' displacement first).
-The photometric steps and the priors then refine that start. ``motion_init="velocity"``
+flow as in Vedula et al. [2]_), with constant velocity kept for centres that no camera
+sees (hidden centres take their neighbours' displacement first).
+The rotations start from the same motion (``rotation_init="neighbours"``): each
+Gaussian's previous rotation is turned by the least-squares rigid rotation of its
+neighbours between the previous and the started centres (`neighbour_rotations`), the
+rotation under which the local-rigidity prior is smallest. Started at the previous
+rotation instead (constant velocity has no rotation rate at the second time), the
+prior held back the turning objects: a Gaussian's rotation moves about ``lr_quats`` per
+step, a fraction of the 0.17-0.25 rad per time of the synthetic rigid scene's box and
+ball. The photometric steps and the priors then refine that start. ``motion_init="velocity"``
 is [1]_'s start alone. Scenes with one camera per time (each time seen from a camera
 the previous time did not use) have no flow pair and keep constant velocity.
 
@@ -75,9 +82,11 @@ from motion4d.fourd.projection import quat_to_rotmat
 from motion4d.fourd.quaternion_ops import quat_conjugate, quat_multiply, quat_nlerp, quat_unit
 from motion4d.fourd.raster import RenderOutput
 from motion4d.fourd.static import static_fit_config
+from motion4d.geometry.motion_fields import fit_rigid
+from motion4d.geometry.rotations import matrix_to_quat
 from motion4d.types import Camera
 
-__all__ = ["DynamicGaussians", "neighbour_graph", "rigidity_losses"]
+__all__ = ["DynamicGaussians", "neighbour_graph", "neighbour_rotations", "rigidity_losses"]
 
 
 def neighbour_graph(means: np.ndarray, k: int = 20) -> tuple[Tensor, Tensor]:
@@ -152,6 +161,35 @@ def rigidity_losses(
     dt = torch.linalg.vector_norm(rel_cur, dim=-1)
     iso = (weights * (d0 - dt).abs()).sum() / wsum
     return rigid, rotation, iso
+
+
+def neighbour_rotations(
+    prev_means: Tensor, means: Tensor, neighbours: Tensor, weights: Tensor
+) -> Tensor:
+    """Rotation of each centre's neighbourhood between two times (w, x, y, z).
+
+    The weighted least-squares rigid motion of the k neighbours j of centre i
+    (`motion4d.geometry.motion_fields.fit_rigid`, weights ``w_ij`` of
+    `neighbour_graph`) from `prev_means` to `means`: the rotation ``R_i`` for which the
+    local-rigidity prior of [1]_ is smallest at the given centres.
+
+    Parameters
+    ----------
+    prev_means, means : Tensor of shape (N, 3)
+    neighbours : Tensor of shape (N, k), int64
+    weights : Tensor of shape (N, k)
+
+    Returns
+    -------
+    Tensor of shape (N, 4)
+        Unit quaternions with w >= 0.
+    """
+    nb = neighbours.numpy()
+    src = prev_means.detach().numpy().astype(np.float64)[nb]
+    dst = means.detach().numpy().astype(np.float64)[nb]
+    # a tiny floor keeps a neighbourhood whose weights all underflow well posed
+    rot, _ = fit_rigid(src, dst, weights.numpy().astype(np.float64) + 1e-12)
+    return torch.from_numpy(matrix_to_quat(rot)).float()
 
 
 def _pixel_size(means: np.ndarray, cameras: tuple[Camera, ...]) -> float:
@@ -383,6 +421,7 @@ class DynamicGaussians(Model4D):
         lr_decay: float = 100.0,
         max_gaussians: int = 200_000,
         motion_init: str = "flow",
+        rotation_init: str = "neighbours",
     ) -> DynamicGaussians:
         """Fit to a `motion4d.fourd.data.SceneData` with two or more times.
 
@@ -419,8 +458,14 @@ class DynamicGaussians(Model4D):
             optical flow of the cameras, lifted to 3D (module docstring; constant velocity
             where no camera sees a centre or its neighbours), or [1]_'s constant
             velocity alone (the second time then starts from the first).
+        rotation_init : {"neighbours", "velocity"}, default "neighbours"
+            Start of each later time's rotations with ``motion_init="flow"``: each
+            Gaussian's previous rotation turned by the rigid motion of its neighbours
+            between the previous and the flow-started centres (`neighbour_rotations`),
+            or [1]_'s constant velocity (the second time then starts unrotated).
         """
         check_choice(motion_init, ("flow", "velocity"), "motion_init")
+        check_choice(rotation_init, ("neighbours", "velocity"), "rotation_init")
         times = scene.unique_times
         cls.check_scene(scene)
         if not 0 < first_fraction < 1:
@@ -469,6 +514,9 @@ class DynamicGaussians(Model4D):
                     colors_fixed["shN"],
                 )
                 m_init = _flow_start(prev, scene.at_time(times[k - 1]), view, m_init, nb, w, bg)
+                if rotation_init == "neighbours":
+                    q_rel = neighbour_rotations(means_t[-1], m_init, nb, w)
+                    q_init = quat_unit(quat_multiply(q_rel, quats_t[-1]))
             targets = torch.from_numpy(view.images)
             params = {
                 "means": m_init.clone().requires_grad_(True),
