@@ -58,15 +58,27 @@ from motion4d.fourd.quaternion_ops import (
 from motion4d.fourd.raster import RenderOutput
 from motion4d.types import Camera
 
-__all__ = ["MotionScaffold", "ScaffoldModel", "curve_distance_edges", "lift_tracks"]
+__all__ = [
+    "MotionScaffold",
+    "ScaffoldModel",
+    "curve_distance_edges",
+    "curve_distances",
+    "lift_tracks",
+    "moving_tracks",
+    "select_nodes",
+]
 
 
 def lift_tracks(
-    scene, *, max_corners: int = 300, min_fraction: float = 0.5
+    scene, *, max_corners: int = 300, min_fraction: float = 0.5, max_depth_jump: float = 0.1
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """3D trajectories of KLT tracks of every camera, lifted with the scene's depth.
 
-    Tracks seen (with finite depth) in at least `min_fraction` of the times are kept; their
+    A track whose depth changes by more than `max_depth_jump` (relative) between two
+    consecutive sightings has crossed an occlusion boundary (the window slid from one
+    surface onto another, e.g. the background onto an object passing in front): only
+    its longest run of sightings without such a jump is kept as seen. Tracks seen (with
+    finite depth) in at least `min_fraction` of the times are kept; their
     3D positions at the other times are interpolated linearly in time (held constant
     beyond the first and last sighting), and their 2D positions there are NaN, so the
     track loss only sees what was tracked.
@@ -79,6 +91,7 @@ def lift_tracks(
     max_corners : int, default 300
         Corners tracked per camera.
     min_fraction : float, default 0.5
+    max_depth_jump : float, default 0.1
 
     Returns
     -------
@@ -116,6 +129,7 @@ def lift_tracks(
         px = tracks.points.astype(np.float64) + 0.5
         seen = np.isfinite(px).all(axis=2)
         pts = np.full((*px.shape[:2], 3), np.nan)
+        depth = np.full(px.shape[:2], np.nan)
         for k, i in enumerate(sel):
             uv = np.where(seen[k, :, None], px[k], 0.5)
             col = np.clip(np.floor(uv[:, 0]).astype(int), 0, w - 1)
@@ -124,6 +138,8 @@ def lift_tracks(
             seen[k] &= np.isfinite(z) & (z > 0)
             lifted = backproject(scene.cameras[i], uv, np.where(seen[k], z, 1.0))
             pts[k, seen[k]] = lifted[seen[k]]
+            depth[k, seen[k]] = z[seen[k]]
+        seen = _longest_smooth_run(depth, seen, max_depth_jump)
         keep = seen.sum(axis=0) >= max(2, int(np.ceil(min_fraction * len(times))))
         if not keep.any():
             continue
@@ -141,28 +157,180 @@ def lift_tracks(
     return np.concatenate(out_pts, 1), np.concatenate(out_px, 1), np.concatenate(out_v)
 
 
-def curve_distance_edges(trajectories: np.ndarray, k: int) -> np.ndarray:
+def _longest_smooth_run(depth: np.ndarray, seen: np.ndarray, max_jump: float) -> np.ndarray:
+    """`seen` (T, P) cut to each track's longest run of sightings without a depth jump."""
+    out = np.zeros_like(seen)
+    for n in range(seen.shape[1]):
+        at = np.flatnonzero(seen[:, n])
+        if not at.size:
+            continue
+        z = depth[at, n]
+        jump = np.abs(np.diff(z)) > max_jump * np.minimum(z[1:], z[:-1])
+        run = np.concatenate([[0], np.cumsum(jump)])
+        out[at[run == np.bincount(run).argmax()], n] = True
+    return out
+
+
+def curve_distances(trajectories: np.ndarray) -> np.ndarray:
+    """Curve distance ``max_t |p_t^m - p_t^n|`` between every pair of trajectories ([1]_, 3.1).
+
+    Parameters
+    ----------
+    trajectories : ndarray of shape (T, M, 3)
+
+    Returns
+    -------
+    ndarray of shape (M, M)
+    """
+    p = np.asarray(trajectories, dtype=np.float64)
+    m = p.shape[1]
+    dist = np.zeros((m, m))
+    for t in range(len(p)):
+        dist = np.maximum(dist, np.linalg.norm(p[t][:, None] - p[t][None], axis=-1))
+    return dist
+
+
+def curve_distance_edges(
+    trajectories: np.ndarray, k: int, groups: np.ndarray | None = None
+) -> np.ndarray:
     """The k nearest nodes of each node by curve distance ``max_t |p_t^m - p_t^n|``.
 
     Parameters
     ----------
     trajectories : ndarray of shape (T, M, 3)
     k : int
+    groups : ndarray of shape (M,), optional
+        Node groups; edges stay inside a group (MoSca's release breaks the topology
+        between groups), and a node of a group with fewer than k + 1 nodes repeats
+        itself in the missing slots (zero offset: no ARAP term, its own skinning weight).
 
     Returns
     -------
     ndarray of shape (M, k), int64
     """
-    p = np.asarray(trajectories, dtype=np.float64)
-    m = p.shape[1]
+    dist = curve_distances(trajectories)
+    m = dist.shape[0]
     k = int(min(k, m - 1))
     if k < 1:
         raise ValueError(f"need at least 2 nodes; got {m}")
-    dist = np.zeros((m, m))
-    for t in range(len(p)):
-        dist = np.maximum(dist, np.linalg.norm(p[t][:, None] - p[t][None], axis=-1))
+    if groups is not None:
+        g = np.asarray(groups)
+        dist[g[:, None] != g[None]] = np.inf
     np.fill_diagonal(dist, np.inf)
-    return np.argsort(dist, axis=1)[:, :k].astype(np.int64)
+    nb = np.argsort(dist, axis=1, kind="stable")[:, :k]
+    far = ~np.isfinite(np.take_along_axis(dist, nb, axis=1))
+    return np.where(far, np.arange(m)[:, None], nb).astype(np.int64)
+
+
+def moving_tracks(
+    points: np.ndarray,
+    pixels: np.ndarray,
+    views: np.ndarray,
+    scene,
+    *,
+    min_pixels: float = 2.0,
+    depth_tol: float = 0.01,
+) -> np.ndarray:
+    """Which lifted tracks follow moving surfaces.
+
+    MoSca ([1]_, 3.1) builds the scaffold on the dynamic part of the scene and fits the
+    static background apart; here the static tracks keep a few nodes of a group of their
+    own (`curve_distance_edges`) so that background Gaussians blend only static nodes.
+    A track moves when its 3D path leaves its median by more than `min_pixels` in the
+    camera that tracked it (world distance times focal length over depth: the noise of
+    KLT and of the depth sampled at the tracked pixel, whatever the scene's units), and
+    it is not on the static background: a track seen by a fixed camera whose depth at
+    most of its sightings is, within `depth_tol`, the farthest depth that pixel shows
+    at any time follows an appearance change on a static surface (a shadow cast by a
+    moving object, which KLT follows as readily as texture), since a moving object is
+    in front of the background wherever it passes.
+
+    Parameters
+    ----------
+    points, pixels, views
+        As returned by `lift_tracks`.
+    scene : SceneData
+    min_pixels : float, default 2.0
+    depth_tol : float, default 0.01
+        Relative depth difference that still counts as the same surface.
+
+    Returns
+    -------
+    ndarray of shape (P,), bool
+    """
+    seen = np.isfinite(pixels).all(axis=2)
+    pts = np.where(seen[..., None], points, np.nan)
+    med = np.nanmedian(pts, axis=0)
+    move = np.nanmax(np.linalg.norm(pts - med, axis=2), axis=0)
+    scale = np.empty(len(views))
+    on_background = np.zeros((len(views), 2))  # sightings on the farthest surface, all
+    cams = scene.views if (scene.views >= 0).all() else np.zeros(len(scene.times), int)
+    for v in np.unique(views):
+        cam = scene.cameras[int(v)]
+        mine = np.flatnonzero(views == v)
+        depth = (med[mine] @ cam.R.T + cam.t)[:, 2]
+        scale[mine] = cam.K[0, 0] / np.maximum(depth, 1e-9)
+        imgs = np.flatnonzero(cams == cams[v])
+        imgs = imgs[np.argsort(scene.times[imgs])]
+        fixed = all(
+            np.allclose(scene.cameras[i].R, cam.R) and np.allclose(scene.cameras[i].t, cam.t)
+            for i in imgs
+        )
+        if not fixed:
+            continue
+        d = np.where(np.isfinite(scene.depths[imgs]), scene.depths[imgs], np.nan)
+        far = np.nanmax(d, axis=0)
+        for k in range(len(imgs)):
+            ok = mine[seen[k, mine]]
+            col = np.clip(np.floor(pixels[k, ok, 0]).astype(int), 0, scene.width - 1)
+            row = np.clip(np.floor(pixels[k, ok, 1]).astype(int), 0, scene.height - 1)
+            same = np.abs(d[k, row, col] - far[row, col]) <= depth_tol * far[row, col]
+            on_background[ok] += np.column_stack([same, np.ones(len(ok))])
+    static_surface = on_background[:, 0] > 0.5 * np.maximum(on_background[:, 1], 1)
+    return (move * scale > min_pixels) & ~static_surface
+
+
+def select_nodes(trajectories: np.ndarray, seen: np.ndarray, num: int) -> np.ndarray:
+    """Indices of at most `num` tracks spread by curve distance, the most seen first.
+
+    MoSca's release resamples its curves greedily in order of visibility, keeping a
+    curve when its curve distance to every kept one exceeds a margin; the margin here
+    is the smallest (bisected) that keeps at most `num` curves, so the nodes are
+    spread along the trajectories and badly observed (interpolated) tracks, which
+    farthest-point sampling would favour as outliers, come last.
+
+    Parameters
+    ----------
+    trajectories : ndarray of shape (T, P, 3)
+    seen : ndarray of shape (T, P), bool
+    num : int
+
+    Returns
+    -------
+    ndarray of shape (M,), int64, sorted
+    """
+    dist = curve_distances(trajectories)
+    order = np.argsort(-seen.sum(axis=0), kind="stable")
+
+    def greedy(margin: float) -> list[int]:
+        kept: list[int] = []
+        for i in order:
+            if not kept or dist[i, kept].min() > margin:
+                kept.append(int(i))
+        return kept
+
+    lo, hi = 0.0, float(dist.max())
+    best = greedy(hi)
+    if len(greedy(lo)) <= num:
+        return np.sort(np.asarray(greedy(lo), dtype=np.int64))
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        got = greedy(mid)
+        if len(got) <= num:
+            hi, best = mid, got
+        else:
+            lo = mid
+    return np.sort(np.asarray(best, dtype=np.int64))
 
 
 class MotionScaffold:
@@ -206,20 +374,29 @@ class MotionScaffold:
         return arap, vel, acc
 
 
-def _skinning(scaffold, ref_index, means, k):
-    """K nearest nodes of each Gaussian at its reference time (no gradient)."""
+def _attach(trans, ref_index, means, node_group=None, group=None) -> np.ndarray:
+    """Nearest node of each Gaussian at its reference time, within its group if given."""
     from scipy.spatial import cKDTree
 
-    n = means.shape[0]
-    kk = int(min(k, scaffold.trans.shape[1]))
-    idx = np.zeros((n, kk), dtype=np.int64)
-    pos = scaffold.trans.detach().numpy()
+    pos = trans.detach().numpy()
     m = means.detach().numpy()
+    out = np.zeros(len(m), dtype=np.int64)
+    ng = np.zeros(pos.shape[1], int) if node_group is None else np.asarray(node_group)
+    g = np.zeros(len(m), int) if group is None else np.asarray(group)
     for r in np.unique(ref_index):
-        sel = ref_index == r
-        _, nn = cKDTree(pos[r]).query(m[sel], k=kk)
-        idx[sel] = nn.reshape(-1, kk)
-    return torch.from_numpy(idx)
+        for c in np.unique(g):
+            sel = (ref_index == r) & (g == c)
+            nodes = np.flatnonzero(ng == c)
+            if not nodes.size:  # a group without nodes: any node
+                nodes = np.arange(pos.shape[1])
+            out[sel] = nodes[cKDTree(pos[r, nodes]).query(m[sel])[1]]
+    return out
+
+
+def _skin_nodes(attach: np.ndarray, edges: Tensor, k: int) -> Tensor:
+    """The attached node and its first k - 1 curve-distance neighbours ([1]_ release)."""
+    att = torch.from_numpy(np.asarray(attach, dtype=np.int64))
+    return torch.cat([att[:, None], edges[att][:, : max(int(k) - 1, 0)]], dim=1)
 
 
 class ScaffoldModel(Model4D):
@@ -234,18 +411,31 @@ class ScaffoldModel(Model4D):
     scaffold : MotionScaffold
     meta : dict, optional
         See `Model4D.meta`; ``skin_k`` is the number of blended nodes.
+    attach : ndarray of shape (N,), int, optional
+        The node each Gaussian is attached to (it blends that node and its first
+        ``skin_k - 1`` curve-distance neighbours); default the nearest node at its
+        reference time.
     """
 
     model_type = "scaffold"
     min_times = 2
 
-    def __init__(self, gaussians, ref_index, scaffold, meta=None) -> None:
+    def __init__(self, gaussians, ref_index, scaffold, meta=None, attach=None) -> None:
         self.gaussians = gaussians
         self.ref_index = np.asarray(ref_index, dtype=np.int64)
         self.scaffold = scaffold
         self.meta = dict(meta or {})
         if self.ref_index.shape != (len(gaussians),):
             raise ValueError("ref_index must have one entry per Gaussian")
+        if attach is None:
+            attach = _attach(scaffold.trans, self.ref_index, gaussians.params["means"])
+        self.attach = np.asarray(attach, dtype=np.int64)
+        if self.attach.shape != (len(gaussians),):
+            raise ValueError("attach must have one entry per Gaussian")
+        if self.attach.size and (
+            self.attach.min() < 0 or self.attach.max() >= len(scaffold.radius)
+        ):
+            raise ValueError("scaffold model attach is out of range")
         self._skin = None
 
     def _deform(self, params: dict[str, Tensor], ref_index: np.ndarray, t: float, skin):
@@ -277,8 +467,8 @@ class ScaffoldModel(Model4D):
         """The Gaussians deformed to time `t`."""
         t = self.check_time(t)
         if self._skin is None:
-            k = int(self.meta.get("skin_k", 4))
-            self._skin = _skinning(self.scaffold, self.ref_index, self.gaussians.params["means"], k)
+            k = int(self.meta.get("skin_k", 8))
+            self._skin = _skin_nodes(self.attach, self.scaffold.edges, k)
         with torch.no_grad():
             return self._deform(self.gaussians.params, self.ref_index, t, self._skin).detach()
 
@@ -290,11 +480,12 @@ class ScaffoldModel(Model4D):
         return self.gaussians_at(t).render(camera, background=bg)
 
     def to_arrays(self) -> dict[str, np.ndarray]:
-        """Gaussians (gsplat layout), ``ref_index`` and the scaffold's ``node_*`` arrays."""
+        """Gaussians (gsplat layout), ``ref_index``, ``attach`` and the ``node_*`` arrays."""
         out = self.gaussians.arrays()
         sc = self.scaffold
         out.update(
             ref_index=self.ref_index,
+            attach=self.attach,
             node_quats=sc.quats.detach().numpy().astype(np.float32),
             node_trans=sc.trans.detach().numpy().astype(np.float32),
             node_radius=sc.radius.detach().numpy().astype(np.float32),
@@ -319,7 +510,8 @@ class ScaffoldModel(Model4D):
         ref = np.asarray(arrays["ref_index"])
         if ref.size and (ref.min() < 0 or ref.max() >= sc.trans.shape[0]):
             raise ValueError("scaffold model ref_index is out of range")
-        return cls(Gaussians.from_arrays(arrays), ref, sc, meta)
+        attach = arrays.get("attach")  # models written before attach: nearest node
+        return cls(Gaussians.from_arrays(arrays), ref, sc, meta, attach)
 
     @classmethod
     def fit(
@@ -333,7 +525,7 @@ class ScaffoldModel(Model4D):
         num_init: int = 20000,
         num_nodes: int = 150,
         edges: int = 8,
-        skin_k: int = 4,
+        skin_k: int = 8,
         depth_weight: float = 0.1,
         track_weight: float = 0.01,
         arap_weight: float = 1.0,
@@ -350,11 +542,16 @@ class ScaffoldModel(Model4D):
         iters, seed, callback, init, num_init, max_gaussians
             As for the other models (start points per training time, as `gauss4d`).
         num_nodes : int, default 150
-            Scaffold nodes (farthest-point sampled from the lifted tracks).
+            Scaffold nodes, chosen from the lifted tracks by `select_nodes`: three
+            quarters for the moving tracks (`moving_tracks`), the rest (and what the
+            moving ones leave) for the static ones, each set a group of its own.
         edges : int, default 8
-            Curve-distance neighbours per node (ARAP).
-        skin_k : int, default 4
-            Nodes blended per Gaussian.
+            Curve-distance neighbours per node (ARAP), inside its group.
+        skin_k : int, default 8
+            Nodes blended per Gaussian: the node it is attached to (the nearest of
+            its group at its reference time; a Gaussian's group is that of the
+            nearest track seen at that time) and its first ``skin_k - 1``
+            neighbours, as MoSca's release blends a node's topology neighbours.
         depth_weight, track_weight : float, default 0.1, 0.01
             Depth loss (relative to the median depth) and track loss (pixels).
         arap_weight, velocity_weight, acceleration_weight : float
@@ -362,20 +559,39 @@ class ScaffoldModel(Model4D):
         lr_nodes : float, default 1e-3
             Adam rate of node positions (times the scene extent) and rotations.
         """
-        from motion4d.geometry.motion_fields import farthest_point_sampling, fit_rigid
+        from scipy.spatial import cKDTree
+
+        from motion4d.geometry.motion_fields import fit_rigid
         from motion4d.geometry.rotations import matrix_to_quat
 
         times = scene.unique_times
         cls.check_scene(scene)
-        traj, pixels, track_views = lift_tracks(scene)
-        sel = farthest_point_sampling(traj[0], min(num_nodes, traj.shape[1]), rng=seed)
-        traj, pixels, track_views = traj[:, sel], pixels[:, sel], track_views[sel]
-        nb = curve_distance_edges(traj, edges)
+        tracks, track_px, track_cam = lift_tracks(scene)
+        track_seen = np.isfinite(track_px).all(axis=2)
+        moving = moving_tracks(tracks, track_px, track_cam, scene)
+        n_static = min(int((~moving).sum()), num_nodes // 4 if moving.any() else num_nodes)
+        n_dyn = min(int(moving.sum()), num_nodes - n_static)
+        n_static = min(int((~moving).sum()), num_nodes - n_dyn)
+        sel = np.concatenate(
+            [
+                np.flatnonzero(mask)[select_nodes(tracks[:, mask], track_seen[:, mask], n)]
+                for mask, n in ((moving, n_dyn), (~moving, n_static))
+                if n > 0
+            ]
+        )
+        node_group = moving[sel].astype(np.int64)
+        traj, pixels, track_views = tracks[:, sel], track_px[:, sel], track_cam[sel]
+        nb = curve_distance_edges(traj, edges, node_group)
         group = np.concatenate([np.arange(len(sel))[:, None], nb], axis=1)
         src = np.broadcast_to(traj[0][group], (len(times), *group.shape, 3))
         rot, _ = fit_rigid(src, traj[:, group])
-        d_nn = np.linalg.norm(traj[0][nb[:, 0]] - traj[0], axis=1)
-        radius = np.full(len(sel), 2.0 * max(float(np.median(d_nn)), 1e-6))
+        d_nn = np.linalg.norm(traj[:, nb[:, 0]] - traj, axis=2).max(axis=0)
+        radius = np.empty(len(sel))
+        for c in np.unique(node_group):  # twice the median node spacing of each group
+            mine = node_group == c
+            ok = d_nn[mine & (d_nn > 0)]
+            ok = ok if ok.size else d_nn[d_nn > 0]
+            radius[mine] = 2.0 * max(float(np.median(ok)) if ok.size else 0.0, 1e-6)
         f = lambda a: torch.tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
         scaffold = MotionScaffold(
             f(matrix_to_quat(rot)).requires_grad_(True),
@@ -383,7 +599,7 @@ class ScaffoldModel(Model4D):
             f(radius),
             torch.from_numpy(nb),
         )
-        pts, cols, refs = [], [], []
+        pts, cols, refs, kinds = [], [], [], []
         for k, t in enumerate(times):
             got = initial_points(
                 scene.at_time(t), method=init, num=max(num_init // len(times), 2), rng=seed + k
@@ -391,11 +607,15 @@ class ScaffoldModel(Model4D):
             pts.append(got.points)
             cols.append(got.colors)
             refs.append(np.full(len(got.points), k, dtype=np.float32))
+            # a start point is moving when the nearest track seen at its time is
+            near = cKDTree(tracks[k, track_seen[k]]).query(got.points)[1]
+            kinds.append(moving[track_seen[k]][near].astype(np.float32))
         g = Gaussians.from_points(np.concatenate(pts), np.concatenate(cols), rng=seed)
         params = dict(g.params)
         for k in PARAM_NAMES:
             params[k] = params[k].detach().clone().requires_grad_(True)
         params["ref_time"] = torch.from_numpy(np.concatenate(refs))
+        params["group"] = torch.from_numpy(np.concatenate(kinds))
         extent = scene_extent(scene.cameras)
         stop = int(0.6 * iters)
         cfg = FitConfig(
@@ -411,23 +631,28 @@ class ScaffoldModel(Model4D):
             {"params": [scaffold.trans], "lr": lr_nodes * extent, "name": "node_trans"},
             {"params": [scaffold.quats], "lr": lr_nodes, "name": "node_quats"},
         ]
-        model = cls(
-            g, np.zeros(len(g), dtype=np.int64), scaffold, {"times": list(map(float, times))}
-        )
+        zeros = np.zeros(len(g), dtype=np.int64)
+        model = cls(g, zeros, scaffold, {"times": list(map(float, times))}, zeros)
         bg = torch.tensor(scene.background, dtype=torch.float32)
         targets = torch.from_numpy(scene.images)
         depths = torch.from_numpy(scene.depths)
         median_depth = float(np.median(scene.depths[np.isfinite(scene.depths)]))
         tindex = {float(t): k for k, t in enumerate(times)}
-        cache = {"n": -1, "skin": None, "ref": None}
+        cache: dict[str, Any] = {"n": -1}
         px_t = torch.from_numpy(pixels).float()
 
+        def attach() -> None:
+            cache["ref"] = params["ref_time"].numpy().astype(np.int64)
+            kind = params["group"].numpy().astype(np.int64)
+            cache["attach"] = _attach(
+                scaffold.trans, cache["ref"], params["means"], node_group, kind
+            )
+            cache["skin"] = _skin_nodes(cache["attach"], scaffold.edges, skin_k)
+            cache["n"] = params["means"].shape[0]
+
         def render_view(i: int):
-            n = params["means"].shape[0]
-            if cache["n"] != n:
-                cache["ref"] = params["ref_time"].numpy().astype(np.int64)
-                cache["skin"] = _skinning(scaffold, cache["ref"], params["means"], skin_k)
-                cache["n"] = n
+            if cache["n"] != params["means"].shape[0]:
+                attach()
             ti = float(scene.times[i])
             gs = model._deform(params, cache["ref"], ti, cache["skin"])
             out = gs.render(scene.cameras[i], background=bg)
@@ -465,6 +690,8 @@ class ScaffoldModel(Model4D):
             extra_loss=extra,
             callback=callback,
         )
+        if cache["n"] != params["means"].shape[0]:  # density control after the last render
+            attach()
         g = Gaussians(*(params[k].detach() for k in PARAM_NAMES))
         scaffold = MotionScaffold(
             scaffold.quats.detach(), scaffold.trans.detach(), scaffold.radius, scaffold.edges
@@ -475,7 +702,7 @@ class ScaffoldModel(Model4D):
             "skin_k": int(skin_k),
             "final_loss": losses[-1],
         }
-        return cls(g, params["ref_time"].numpy().astype(np.int64), scaffold, meta)
+        return cls(g, cache["ref"], scaffold, meta, cache["attach"])
 
 
 def _sequence_id(scene, i: int) -> int:
