@@ -373,6 +373,58 @@ class MotionScaffold:
         )
         return arap, vel, acc
 
+    def complete(
+        self,
+        seen: np.ndarray,
+        *,
+        steps: int = 300,
+        lr: float = 1e-2,
+        arap_weight: float = 1.0,
+        velocity_weight: float = 0.01,
+        acceleration_weight: float = 0.1,
+    ) -> None:
+        """Fill in the unobserved node positions from the observed ones (in place).
+
+        MoSca's geometric stage ([1]_, 3.2): with the positions of the times a node was
+        seen held fixed, Adam minimises the as-rigid-as-possible, velocity and
+        acceleration terms of `regularisers` over the other positions and all the
+        rotations, so that a node's unseen times follow its neighbours' motion instead
+        of the linear interpolation (or constant hold) it starts from.
+
+        Parameters
+        ----------
+        seen : ndarray of shape (T, M), bool
+        steps : int, default 300
+        lr : float, default 1e-2
+            Initial Adam rate (positions: times the spread of the node positions),
+            decayed exponentially to 1 % of it.
+        arap_weight, velocity_weight, acceleration_weight : float
+            Weights of the three terms (those of `ScaffoldModel.fit`).
+        """
+        free = torch.from_numpy(~np.asarray(seen, dtype=bool))[..., None].float()
+        if not bool(free.any()) or steps < 1:
+            return
+        with torch.no_grad():
+            spread = float((self.trans - self.trans.mean(dim=(0, 1))).norm(dim=-1).max())
+        trans = self.trans.detach().clone().requires_grad_(True)
+        quats = self.quats.detach().clone().requires_grad_(True)
+        work = MotionScaffold(quats, trans, self.radius, self.edges)
+        opt = torch.optim.Adam(
+            [{"params": [trans], "lr": lr * max(spread, 1e-6)}, {"params": [quats], "lr": lr}]
+        )
+        sched = torch.optim.lr_scheduler.ExponentialLR(opt, 0.01 ** (1.0 / int(steps)))
+        for _ in range(int(steps)):
+            arap, vel, acc = work.regularisers()
+            loss = arap_weight * arap + velocity_weight * vel + acceleration_weight * acc
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            trans.grad.mul_(free)
+            opt.step()
+            sched.step()
+        with torch.no_grad():
+            self.trans.copy_(trans)
+            self.quats.copy_(quats)
+
 
 def _attach(trans, ref_index, means, node_group=None, group=None) -> np.ndarray:
     """Nearest node of each Gaussian at its reference time, within its group if given."""
@@ -598,6 +650,12 @@ class ScaffoldModel(Model4D):
             f(traj).requires_grad_(True),
             f(radius),
             torch.from_numpy(nb),
+        )
+        scaffold.complete(
+            np.isfinite(pixels).all(axis=2),
+            arap_weight=arap_weight,
+            velocity_weight=velocity_weight,
+            acceleration_weight=acceleration_weight,
         )
         pts, cols, refs, kinds = [], [], [], []
         for k, t in enumerate(times):
