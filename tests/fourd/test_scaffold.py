@@ -120,3 +120,89 @@ def test_moving_tracks_tell_objects_from_shadows_and_static_points():
     moved = [Camera(cam.K, cam.R, cam.t + np.array([0.01 * t, 0, 0]), 40, 40) for t in range(times)]
     got = moving_tracks(pts, px, np.zeros(3, dtype=int), replace(scene, cameras=tuple(moved)))
     np.testing.assert_array_equal(got, [True, True, False])
+    # against an empty background (no depth: infinitely far) the object still moves
+    empty = np.where(scene.depths < 3.0, scene.depths, np.inf)
+    got = moving_tracks(pts[:, :1], px[:, :1], np.zeros(1, dtype=int), replace(scene, depths=empty))
+    np.testing.assert_array_equal(got, [True])
+
+
+def test_gaussians_blend_the_attached_node_and_its_curve_neighbours(tmp_path):
+    from motion4d.fourd.gaussians import Gaussians
+    from motion4d.fourd.model import load_model
+    from motion4d.fourd.scaffold import ScaffoldModel
+
+    shift = np.array([0.4, 0.0, 0.0])
+    rng = np.random.default_rng(4)
+    moving = rng.uniform(0, 0.3, (6, 3))
+    still = moving + 0.02  # each static node right beside a moving one
+    traj = np.stack([np.concatenate([moving + t * shift, still]) for t in (0.0, 0.5, 1.0)])
+    groups = np.array([1] * 6 + [0] * 6)
+    f = lambda a: torch.tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+    quats = torch.zeros(3, 12, 4)
+    quats[..., 0] = 1
+    edges = torch.from_numpy(curve_distance_edges(traj, 4, groups))
+    sc = MotionScaffold(quats, f(traj), torch.full((12,), 0.1), edges)
+    # Gaussians at the static nodes; the first six attached to the moving nodes beside
+    pts = np.concatenate([still, still])
+    g = Gaussians.from_points(pts, np.full(pts.shape, 0.5), rng=0)
+    attach = np.concatenate([np.arange(6), np.arange(6, 12)])
+    meta = {"times": [0.0, 0.5, 1.0], "skin_k": 4}
+    model = ScaffoldModel(g, np.zeros(12, dtype=int), sc, meta, attach)
+    d = model.means_at(1.0) - model.means_at(0.0)
+    np.testing.assert_allclose(d[:6], np.tile(shift, (6, 1)), atol=1e-4)
+    np.testing.assert_allclose(d[6:], 0.0, atol=1e-4)
+    model.save(tmp_path / "sc.npz")
+    back = load_model(tmp_path / "sc.npz")
+    np.testing.assert_array_equal(back.attach, attach)
+    np.testing.assert_allclose(back.means_at(0.75), model.means_at(0.75), atol=1e-6)
+    with pytest.raises(ValueError, match="attach"):
+        ScaffoldModel(g, np.zeros(12, dtype=int), sc, meta, np.full(12, 12))
+
+
+def test_fit_moves_the_moving_cluster_and_keeps_the_static_one_still():
+    from motion4d.fourd.gaussians import Gaussians
+    from motion4d.fourd.scaffold import ScaffoldModel
+
+    shift = np.array([0.3, 0.0, 0.0])
+    rng = np.random.default_rng(0)
+    moving = rng.uniform(-0.2, 0.2, (50, 3)) + np.array([0.25, 0.0, 0.15])
+    still = rng.uniform(-0.2, 0.2, (50, 3)) + np.array([-0.35, 0.0, -0.15])
+    pts = np.concatenate([moving, still])
+    g = Gaussians.from_points(pts, rng.uniform(0.2, 1.0, (100, 3)), opacity=0.9, rng=0)
+    k = intrinsics_from_fov(np.radians(40.0), 32, 32)
+    cams = []
+    for v in range(4):
+        az = 2 * np.pi * v / 4 + 0.3
+        pose = look_at(np.array([3.0 * np.cos(az), 3.0 * np.sin(az), 1.0]), np.zeros(3))
+        cams.append(Camera(k, pose.R, pose.t, 32, 32))
+    images, cameras, times, depths, views = [], [], [], [], []
+    rest = [g.params[n] for n in ("scales", "quats", "opacities", "sh0", "shN")]
+    with torch.no_grad():
+        for t in (0.0, 0.5, 1.0):
+            off = torch.zeros(100, 3)
+            off[:50] = torch.tensor(t * shift, dtype=torch.float32)
+            moved = Gaussians(g.params["means"] + off, *rest)
+            for v, c in enumerate(cams):
+                out = moved.render(c)
+                images.append(out.color.clamp(0, 1).numpy())
+                depths.append(np.where(out.alpha.numpy() > 0.5, out.depth.numpy(), np.inf))
+                cameras.append(c)
+                times.append(t)
+                views.append(v)
+    scene = SceneData(
+        np.stack(images),
+        tuple(cameras),
+        np.array(times),
+        depths=np.stack(depths),
+        views=np.array(views),
+    )
+    model = ScaffoldModel.fit(scene, iters=60, init="depth", seed=0, num_init=400)
+    m0, m1 = model.means_at(0.0), model.means_at(1.0)
+    near_moving = np.linalg.norm(m0[:, None] - moving[None], axis=-1).min(1) < 0.1
+    near_still = np.linalg.norm(m0[:, None] - still[None], axis=-1).min(1) < 0.1
+    assert near_moving.sum() >= 5 and near_still.sum() >= 5
+    np.testing.assert_allclose(
+        np.median(m1[near_moving] - m0[near_moving], axis=0), shift, atol=0.05
+    )
+    # the static cluster's Gaussians are attached to static nodes, which do not move
+    assert np.abs(m1[near_still] - m0[near_still]).max() < 1e-5

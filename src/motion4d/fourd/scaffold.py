@@ -222,13 +222,35 @@ def curve_distance_edges(
     return np.where(far, np.arange(m)[:, None], nb).astype(np.int64)
 
 
+def _fixed_sequences(scene) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """(first image, depths by time (T, H, W), farthest depth) of each fixed camera.
+
+    No surface (a non-finite depth) counts as infinitely far: a pixel that shows
+    nothing at some time has no background at a finite depth.
+    """
+    cams = scene.views if (scene.views >= 0).all() else np.zeros(len(scene.times), int)
+    out = []
+    for v in np.unique(cams):
+        imgs = np.flatnonzero(cams == v)
+        imgs = imgs[np.argsort(scene.times[imgs])]
+        cam = scene.cameras[int(imgs[0])]
+        if len(imgs) != len(scene.unique_times) or not all(
+            np.allclose(scene.cameras[i].R, cam.R) and np.allclose(scene.cameras[i].t, cam.t)
+            for i in imgs
+        ):
+            continue
+        d = np.where(np.isfinite(scene.depths[imgs]), scene.depths[imgs], np.inf)
+        out.append((int(imgs[0]), d, d.max(axis=0)))
+    return out
+
+
 def moving_tracks(
     points: np.ndarray,
     pixels: np.ndarray,
     views: np.ndarray,
     scene,
     *,
-    min_pixels: float = 2.0,
+    min_pixels: float = 1.0,
     depth_tol: float = 0.01,
 ) -> np.ndarray:
     """Which lifted tracks follow moving surfaces.
@@ -250,7 +272,7 @@ def moving_tracks(
     points, pixels, views
         As returned by `lift_tracks`.
     scene : SceneData
-    min_pixels : float, default 2.0
+    min_pixels : float, default 1.0
     depth_tol : float, default 0.01
         Relative depth difference that still counts as the same surface.
 
@@ -263,28 +285,21 @@ def moving_tracks(
     med = np.nanmedian(pts, axis=0)
     move = np.nanmax(np.linalg.norm(pts - med, axis=2), axis=0)
     scale = np.empty(len(views))
-    on_background = np.zeros((len(views), 2))  # sightings on the farthest surface, all
-    cams = scene.views if (scene.views >= 0).all() else np.zeros(len(scene.times), int)
     for v in np.unique(views):
         cam = scene.cameras[int(v)]
-        mine = np.flatnonzero(views == v)
+        mine = views == v
         depth = (med[mine] @ cam.R.T + cam.t)[:, 2]
         scale[mine] = cam.K[0, 0] / np.maximum(depth, 1e-9)
-        imgs = np.flatnonzero(cams == cams[v])
-        imgs = imgs[np.argsort(scene.times[imgs])]
-        fixed = all(
-            np.allclose(scene.cameras[i].R, cam.R) and np.allclose(scene.cameras[i].t, cam.t)
-            for i in imgs
-        )
-        if not fixed:
-            continue
-        d = np.where(np.isfinite(scene.depths[imgs]), scene.depths[imgs], np.nan)
-        far = np.nanmax(d, axis=0)
-        for k in range(len(imgs)):
+    on_background = np.zeros((len(views), 2))  # sightings on the farthest surface, all
+    for first, d, far in _fixed_sequences(scene):
+        mine = np.flatnonzero(views == first)
+        for k in range(len(d)):
             ok = mine[seen[k, mine]]
             col = np.clip(np.floor(pixels[k, ok, 0]).astype(int), 0, scene.width - 1)
             row = np.clip(np.floor(pixels[k, ok, 1]).astype(int), 0, scene.height - 1)
-            same = np.abs(d[k, row, col] - far[row, col]) <= depth_tol * far[row, col]
+            back = far[row, col]
+            with np.errstate(invalid="ignore"):
+                same = np.isfinite(back) & (np.abs(d[k, row, col] - back) <= depth_tol * back)
             on_background[ok] += np.column_stack([same, np.ones(len(ok))])
     static_surface = on_background[:, 0] > 0.5 * np.maximum(on_background[:, 1], 1)
     return (move * scale > min_pixels) & ~static_surface
@@ -596,7 +611,10 @@ class ScaffoldModel(Model4D):
         num_nodes : int, default 150
             Scaffold nodes, chosen from the lifted tracks by `select_nodes`: three
             quarters for the moving tracks (`moving_tracks`), the rest (and what the
-            moving ones leave) for the static ones, each set a group of its own.
+            moving ones leave) for the static ones, each set a group of its own. The
+            static nodes stay at their median sighting and are not optimised (MoSca
+            fits the static background as static Gaussians), so the Gaussians
+            attached to them do not move.
         edges : int, default 8
             Curve-distance neighbours per node (ARAP), inside its group.
         skin_k : int, default 8
@@ -633,6 +651,9 @@ class ScaffoldModel(Model4D):
         )
         node_group = moving[sel].astype(np.int64)
         traj, pixels, track_views = tracks[:, sel], track_px[:, sel], track_cam[sel]
+        still = node_group == 0  # a static node stays at its median sighting
+        seen_pos = np.where(track_seen[:, sel, None], traj, np.nan)[:, still]
+        traj[:, still] = np.nanmedian(seen_pos, axis=0)[None]
         nb = curve_distance_edges(traj, edges, node_group)
         group = np.concatenate([np.arange(len(sel))[:, None], nb], axis=1)
         src = np.broadcast_to(traj[0][group], (len(times), *group.shape, 3))
@@ -657,6 +678,10 @@ class ScaffoldModel(Model4D):
             velocity_weight=velocity_weight,
             acceleration_weight=acceleration_weight,
         )
+        if still.any():  # the static nodes keep still (no Adam update)
+            keep = torch.from_numpy(~still).float()[None, :, None]
+            scaffold.trans.register_hook(lambda grad: grad * keep)
+            scaffold.quats.register_hook(lambda grad: grad * keep)
         pts, cols, refs, kinds = [], [], [], []
         for k, t in enumerate(times):
             got = initial_points(
