@@ -222,11 +222,13 @@ def curve_distance_edges(
     return np.where(far, np.arange(m)[:, None], nb).astype(np.int64)
 
 
-def _fixed_sequences(scene) -> list[tuple[int, np.ndarray, np.ndarray]]:
-    """(first image, depths by time (T, H, W), farthest depth) of each fixed camera.
+def _fixed_sequences(scene, depth_tol: float) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """(first image, depths by time (T, H, W), background depth) of each fixed camera.
 
-    No surface (a non-finite depth) counts as infinitely far: a pixel that shows
-    nothing at some time has no background at a finite depth.
+    A pixel's background is the farthest surface it shows, where it shows it (within
+    `depth_tol`) at half the times or more, else NaN (no static surface there: an
+    object that always covers the pixel, or nothing, a non-finite depth counting as
+    infinitely far).
     """
     cams = scene.views if (scene.views >= 0).all() else np.zeros(len(scene.times), int)
     out = []
@@ -240,7 +242,12 @@ def _fixed_sequences(scene) -> list[tuple[int, np.ndarray, np.ndarray]]:
         ):
             continue
         d = np.where(np.isfinite(scene.depths[imgs]), scene.depths[imgs], np.inf)
-        out.append((int(imgs[0]), d, d.max(axis=0)))
+        far = d.max(axis=0)
+        with np.errstate(invalid="ignore"):
+            there = (np.abs(d - far) <= depth_tol * far).sum(axis=0)
+        out.append(
+            (int(imgs[0]), d, np.where(np.isfinite(far) & (2 * there >= len(d)), far, np.nan))
+        )
     return out
 
 
@@ -258,14 +265,14 @@ def moving_tracks(
     MoSca ([1]_, 3.1) builds the scaffold on the dynamic part of the scene and fits the
     static background apart; here the static tracks keep a few nodes of a group of their
     own (`curve_distance_edges`) so that background Gaussians blend only static nodes.
-    A track moves when its 3D path leaves its median by more than `min_pixels` in the
-    camera that tracked it (world distance times focal length over depth: the noise of
+    A track moves when its 3D path (over its sightings) spans more than `min_pixels`
+    in the camera that tracked it (world distance times focal length over depth: the noise of
     KLT and of the depth sampled at the tracked pixel, whatever the scene's units), and
     it is not on the static background: a track seen by a fixed camera whose depth at
-    most of its sightings is, within `depth_tol`, the farthest depth that pixel shows
-    at any time follows an appearance change on a static surface (a shadow cast by a
-    moving object, which KLT follows as readily as texture), since a moving object is
-    in front of the background wherever it passes.
+    most of its sightings is, within `depth_tol`, the farthest depth that pixel shows,
+    shown there at half the times or more, follows an appearance change on a static
+    surface (a shadow cast by a moving object, which KLT follows as readily as
+    texture), since a moving object is in front of the background wherever it passes.
 
     Parameters
     ----------
@@ -283,7 +290,8 @@ def moving_tracks(
     seen = np.isfinite(pixels).all(axis=2)
     pts = np.where(seen[..., None], points, np.nan)
     med = np.nanmedian(pts, axis=0)
-    move = np.nanmax(np.linalg.norm(pts - med, axis=2), axis=0)
+    with np.errstate(invalid="ignore"):  # the path's diameter: the largest distance
+        move = np.nanmax(np.linalg.norm(pts[:, None] - pts[None], axis=3), axis=(0, 1))
     scale = np.empty(len(views))
     for v in np.unique(views):
         cam = scene.cameras[int(v)]
@@ -291,7 +299,7 @@ def moving_tracks(
         depth = (med[mine] @ cam.R.T + cam.t)[:, 2]
         scale[mine] = cam.K[0, 0] / np.maximum(depth, 1e-9)
     on_background = np.zeros((len(views), 2))  # sightings on the farthest surface, all
-    for first, d, far in _fixed_sequences(scene):
+    for first, d, far in _fixed_sequences(scene, depth_tol):
         mine = np.flatnonzero(views == first)
         for k in range(len(d)):
             ok = mine[seen[k, mine]]
@@ -612,9 +620,9 @@ class ScaffoldModel(Model4D):
             Scaffold nodes, chosen from the lifted tracks by `select_nodes`: three
             quarters for the moving tracks (`moving_tracks`), the rest (and what the
             moving ones leave) for the static ones, each set a group of its own. The
-            static nodes stay at their median sighting and are not optimised (MoSca
-            fits the static background as static Gaussians), so the Gaussians
-            attached to them do not move.
+            static nodes start at their median sighting at every time (MoSca fits
+            the static background as static Gaussians); they are optimised like the
+            others, so that a moving track taken for a static one can still move.
         edges : int, default 8
             Curve-distance neighbours per node (ARAP), inside its group.
         skin_k : int, default 8
@@ -678,10 +686,6 @@ class ScaffoldModel(Model4D):
             velocity_weight=velocity_weight,
             acceleration_weight=acceleration_weight,
         )
-        if still.any():  # the static nodes keep still (no Adam update)
-            keep = torch.from_numpy(~still).float()[None, :, None]
-            scaffold.trans.register_hook(lambda grad: grad * keep)
-            scaffold.quats.register_hook(lambda grad: grad * keep)
         pts, cols, refs, kinds = [], [], [], []
         for k, t in enumerate(times):
             got = initial_points(
