@@ -2,17 +2,22 @@
 
 A scaffold is a graph of M nodes, each with an SE(3) trajectory (a rotation and a
 position per training time) and a radius. Nodes are lifted from 2D tracks
-(`motion4d.track.track_klt` on each camera's frames) with the scene's depth and thinned
-by farthest-point sampling; edges join each node to the k nodes of smallest *curve
-distance* ``max_t |p_t^m - p_t^n|`` ([1]_, section 3.1). A node's initial rotations
-are the local rigid fits (`motion4d.geometry.motion_fields.fit_rigid`) of its
-neighbours' trajectories.
+(`motion4d.track.track_klt` on each camera's frames) with the scene's depth, split into
+a moving and a static group (`moving_tracks`: MoSca reconstructs the static background
+apart) and chosen in each group by `select_nodes` (MoSca's curve resampling, most-seen
+tracks first); edges join each node to the k nodes of its group of smallest *curve
+distance* ``max_t |p_t^m - p_t^n|`` ([1]_, section 3.1). The positions a node was not
+seen at are completed from its neighbours (`MotionScaffold.complete`, MoSca's
+geometric stage) and its initial rotations are the local rigid fits
+(`motion4d.geometry.motion_fields.fit_rigid`) of its neighbours' trajectories.
 
 Gaussians live in the frame of a reference time (the time whose depth they were lifted
-from) and are carried to any time t by dual-quaternion blending ([2]_) of the motions
-``Q_t^m (Q_ref^m)^-1`` of their K nearest nodes at the reference time, with weights
-``exp(-d^2 / (2 r_m^2))`` ([1]_, eq. 3). Times between training times interpolate the
-node poses (positions linear, rotations nlerp).
+from), are attached to the nearest node of their group there (a Gaussian's group is that
+of the nearest track seen at that time) and are carried to any time t by dual-quaternion
+blending ([2]_) of the motions ``Q_t^m (Q_ref^m)^-1`` of the attached node and its
+curve-distance neighbours (as MoSca's release blends a node's topology neighbours), with
+weights ``exp(-d^2 / (2 r_m^2))`` ([1]_, eq. 3). Times between training times
+interpolate the node poses (positions linear, rotations nlerp).
 
 Fitting optimises Gaussians and node trajectories together with the photometric loss,
 a depth loss (rendered vs. the scene's depth, relative to the median depth) and a track
