@@ -43,3 +43,38 @@ def random_gaussians(n, *, width=24, height=20, dtype=None, seed=0, scale=(0.02,
 def make_gaussians():
     """The `random_gaussians` factory."""
     return random_gaussians
+
+
+def render_moving(gaussians, cameras, times, offset):
+    """Every camera's view of `gaussians` moved by ``offset(t)`` at each time.
+
+    Returns the `motion4d.fourd.data.SceneData` fields ``images``, ``cameras``,
+    ``times``, ``depths`` (infinite off the Gaussians) and ``views``.
+    """
+    from motion4d.fourd.gaussians import Gaussians
+
+    rest = [gaussians.params[k] for k in ("scales", "quats", "opacities", "sh0", "shN")]
+    out = {k: [] for k in ("images", "cameras", "times", "depths", "views")}
+    with torch.no_grad():
+        for t in times:
+            moved = Gaussians(gaussians.params["means"] + offset(t), *rest)
+            for v, c in enumerate(cameras):
+                r = moved.render(c)
+                out["images"].append(r.color.clamp(0, 1).numpy())
+                out["depths"].append(np.where(r.alpha.numpy() > 0.5, r.depth.numpy(), np.inf))
+                out["cameras"].append(c)
+                out["times"].append(t)
+                out["views"].append(v)
+    return {
+        "images": np.stack(out["images"]),
+        "cameras": tuple(out["cameras"]),
+        "times": np.array(out["times"]),
+        "depths": np.stack(out["depths"]),
+        "views": np.array(out["views"]),
+    }
+
+
+@pytest.fixture(scope="session")
+def moving_views():
+    """The `render_moving` function."""
+    return render_moving

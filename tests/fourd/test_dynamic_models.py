@@ -36,33 +36,12 @@ def _cameras(n, size=32):
 
 
 @pytest.fixture(scope="module")
-def blob_scene():
+def blob_scene(moving_views):
     g, pts = _cluster()
-    cams = _cameras(4)
-    images, cameras, times, depths, views = [], [], [], [], []
-    with torch.no_grad():
-        for t in TIMES:
-            moved = Gaussians(
-                g.params["means"] + torch.tensor(t * SHIFT, dtype=torch.float32),
-                *(g.params[k] for k in ("scales", "quats", "opacities", "sh0", "shN")),
-            )
-            for v, c in enumerate(cams):
-                out = moved.render(c)
-                images.append(out.color.clamp(0, 1).numpy())
-                depths.append(np.where(out.alpha.numpy() > 0.5, out.depth.numpy(), np.inf))
-                cameras.append(c)
-                times.append(t)
-                views.append(v)
-    scene = SceneData(
-        np.stack(images),
-        tuple(cameras),
-        np.array(times),
-        points=pts,
-        colors=np.full(pts.shape, 0.5),
-        depths=np.stack(depths),
-        views=np.array(views),
-        name="blob",
+    views = moving_views(
+        g, _cameras(4), TIMES, lambda t: torch.tensor(t * SHIFT, dtype=torch.float32)
     )
+    scene = SceneData(**views, points=pts, colors=np.full(pts.shape, 0.5), name="blob")
     return scene, pts
 
 

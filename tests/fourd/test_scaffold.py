@@ -159,7 +159,7 @@ def test_gaussians_blend_the_attached_node_and_its_curve_neighbours(tmp_path):
         ScaffoldModel(g, np.zeros(12, dtype=int), sc, meta, np.full(12, 12))
 
 
-def test_fit_moves_the_moving_cluster_and_not_the_static_one():
+def test_fit_moves_the_moving_cluster_and_not_the_static_one(moving_views):
     from motion4d.fourd.gaussians import Gaussians
     from motion4d.fourd.scaffold import ScaffoldModel
 
@@ -175,27 +175,13 @@ def test_fit_moves_the_moving_cluster_and_not_the_static_one():
         az = 2 * np.pi * v / 4 + 0.3
         pose = look_at(np.array([3.0 * np.cos(az), 3.0 * np.sin(az), 1.0]), np.zeros(3))
         cams.append(Camera(k, pose.R, pose.t, 32, 32))
-    images, cameras, times, depths, views = [], [], [], [], []
-    rest = [g.params[n] for n in ("scales", "quats", "opacities", "sh0", "shN")]
-    with torch.no_grad():
-        for t in (0.0, 0.5, 1.0):
-            off = torch.zeros(100, 3)
-            off[:50] = torch.tensor(t * shift, dtype=torch.float32)
-            moved = Gaussians(g.params["means"] + off, *rest)
-            for v, c in enumerate(cams):
-                out = moved.render(c)
-                images.append(out.color.clamp(0, 1).numpy())
-                depths.append(np.where(out.alpha.numpy() > 0.5, out.depth.numpy(), np.inf))
-                cameras.append(c)
-                times.append(t)
-                views.append(v)
-    scene = SceneData(
-        np.stack(images),
-        tuple(cameras),
-        np.array(times),
-        depths=np.stack(depths),
-        views=np.array(views),
-    )
+
+    def offset(t):
+        off = torch.zeros(100, 3)
+        off[:50] = torch.tensor(t * shift, dtype=torch.float32)
+        return off
+
+    scene = SceneData(**moving_views(g, cams, (0.0, 0.5, 1.0), offset))
     model = ScaffoldModel.fit(scene, iters=60, init="depth", seed=0, num_init=400)
     m0, m1 = model.means_at(0.0), model.means_at(1.0)
     near_moving = np.linalg.norm(m0[:, None] - moving[None], axis=-1).min(1) < 0.1
