@@ -82,6 +82,19 @@ def test_block_matching_integer_and_subpixel(metric):
     assert endpoint_error(sub[inner], gt[inner]) < 0.25
 
 
+@pytest.mark.parametrize("metric", ["ssd", "sad", "ncc"])
+def test_block_matching_at_points_equals_the_dense_flow_there(metric):
+    a, b, gt, _ = _translation(2.4, -1.3)
+    rows, cols = np.ix_(np.arange(0, 64, 7), np.arange(3, 80, 9))  # borders included
+    dense = flow_block_matching(a, b, metric=metric, search_radius=4)
+    sparse = flow_block_matching(a, b, metric=metric, search_radius=4, points=(rows, cols))
+    assert sparse.shape == (*np.broadcast_shapes(rows.shape, cols.shape), 2)
+    np.testing.assert_array_equal(sparse, dense[rows, cols])
+    assert endpoint_error(sparse[2:-2, 2:-2], gt[rows, cols][2:-2, 2:-2]) < 0.25
+    with pytest.raises(ValueError, match="points must lie inside the 80x64 image"):
+        flow_block_matching(a, b, points=(np.array([0, 64]), np.array([0, 0])))
+
+
 def test_ncc_is_invariant_to_gain_where_ssd_is_not():
     a, b, gt, valid = _translation(2.0, 1.0)
     inner = (slice(8, -8), slice(8, -8))

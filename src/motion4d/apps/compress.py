@@ -214,8 +214,8 @@ def block_motion(
 ) -> np.ndarray:
     """Half-pel motion vector of every 16 x 16 block of `current` into `reference`.
 
-    Dense SSD block matching (`motion4d.flow.flow_block_matching`, a 17 x 17
-    window, parabolic sub-pixel refinement) sampled at the block centres, rounded
+    SSD block matching (`motion4d.flow.flow_block_matching`, a 17 x 17 window,
+    parabolic sub-pixel refinement) evaluated at the block centres only, rounded
     to half a pixel; the zero vector wins where it predicts the block at least as
     well.
 
@@ -233,15 +233,19 @@ def block_motion(
     """
     from motion4d.flow import flow_block_matching
 
+    c = MACROBLOCK // 2
+    centres = np.ix_(
+        np.arange(c, current.shape[0], MACROBLOCK), np.arange(c, current.shape[1], MACROBLOCK)
+    )
     flow = flow_block_matching(
         current / 255.0,
         reference / 255.0,
         metric="ssd",
         block_size=MACROBLOCK + 1,
         search_radius=search_radius,
+        points=centres,
     )
-    c = MACROBLOCK // 2
-    mv = np.round(flow[c::MACROBLOCK, c::MACROBLOCK] * 2.0) / 2.0
+    mv = np.round(flow * 2.0) / 2.0
     sse = _block_sse(current - motion_compensate(reference, mv, MACROBLOCK), MACROBLOCK)
     zero = _block_sse(current - reference, MACROBLOCK)
     mv[zero <= sse] = 0.0

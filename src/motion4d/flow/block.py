@@ -11,23 +11,22 @@ __all__ = ["BLOCK_METRICS", "flow_block_matching"]
 BLOCK_METRICS = ("ssd", "sad", "ncc")
 
 
-def _shift(image: np.ndarray, dx: int, dy: int) -> np.ndarray:
-    """``out(x, y) = image(x + dx, y + dy)`` with replicated borders."""
-    h, w = image.shape
-    ys = np.clip(np.arange(h) + dy, 0, h - 1)
-    xs = np.clip(np.arange(w) + dx, 0, w - 1)
-    return image[np.ix_(ys, xs)]
-
-
 class _CostFn:
-    """Window cost of matching image0 with image1 shifted by (dx, dy); lower is better."""
+    """Window cost of matching image0 with image1 shifted by (dx, dy); lower is better.
 
-    def __init__(self, i0: np.ndarray, i1: np.ndarray, metric: str, block_size: int) -> None:
+    Shifts up to `radius` per axis: image1 is padded once by replicating its border,
+    so a shifted image is a view of the padded one.
+    """
+
+    def __init__(
+        self, i0: np.ndarray, i1: np.ndarray, metric: str, block_size: int, radius: int
+    ) -> None:
         import cv2
 
         # float64: correlation peaks of smooth windows differ from 1 by less
         # than float32 resolves
-        self.i0, self.i1, self.metric = i0.astype(np.float64), i1.astype(np.float64), metric
+        self.i0, self.metric, self.radius = i0.astype(np.float64), metric, radius
+        self.padded = np.pad(i1.astype(np.float64), radius, mode="edge")
         ksize = (block_size, block_size)
 
         def box(a: np.ndarray) -> np.ndarray:
@@ -42,7 +41,10 @@ class _CostFn:
             self.std0 = np.sqrt(np.maximum(box(a * a) - self.mean0**2, 0.0))
 
     def __call__(self, dx: int, dy: int) -> np.ndarray:
-        s = _shift(self.i1, dx, dy)
+        # image1(x + dx, y + dy) with replicated borders
+        h, w = self.i0.shape
+        r = self.radius
+        s = self.padded[r + dy : r + dy + h, r + dx : r + dx + w]
         if self.metric == "ssd":
             return self.box((self.i0 - s) ** 2)
         if self.metric == "sad":
@@ -70,6 +72,7 @@ def flow_block_matching(
     block_size: int = 9,
     search_radius: int = 7,
     subpixel: bool = True,
+    points: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Dense block-matching flow: exhaustive search of the best window match.
 
@@ -93,10 +96,15 @@ def flow_block_matching(
         Largest displacement searched along each axis, pixels.
     subpixel : bool, default True
         Parabolic sub-pixel refinement.
+    points : (ndarray, ndarray), optional
+        Row and column indices of the pixels wanted: the flow only there, equal
+        to the dense flow at those pixels (the window costs are the same
+        whole-image box filters) and computed in one pass over the displacements
+        instead of two.
 
     Returns
     -------
-    ndarray of shape (H, W, 2), float32
+    ndarray of shape (H, W, 2), or (N, 2) for N `points`, float32
 
     Notes
     -----
@@ -109,15 +117,31 @@ def flow_block_matching(
         raise ValueError(f"block_size must be a positive odd integer; got {block_size}")
     if search_radius < 0:
         raise ValueError(f"search_radius must be >= 0; got {search_radius}")
-    cost = _CostFn(i0, i1, metric, block_size)
     r = int(search_radius)
+    full = _CostFn(i0, i1, metric, block_size, r)
+    if points is None:
+        cost, shape, kept = full, i0.shape, None
+    else:
+        rows, cols = np.broadcast_arrays(*(np.asarray(p, np.intp) for p in points))
+        if rows.size and not (
+            0 <= rows.min() <= rows.max() < i0.shape[0]
+            and 0 <= cols.min() <= cols.max() < i0.shape[1]
+        ):
+            raise ValueError(f"points must lie inside the {i0.shape[1]}x{i0.shape[0]} image")
+        shape, kept = rows.shape, {}
+
+        def cost(dx: int, dy: int) -> np.ndarray:
+            # sampled costs are few: keep them for the sub-pixel pass
+            kept[dx, dy] = full(dx, dy)[rows, cols]
+            return kept[dx, dy]
+
     shifts = sorted(
         ((dx, dy) for dy in range(-r, r + 1) for dx in range(-r, r + 1)),
         key=lambda d: (d[0] ** 2 + d[1] ** 2, d),
     )
     best = cost(0, 0)  # shifts[0] is (0, 0)
-    best_dx = np.zeros(i0.shape, np.int32)
-    best_dy = np.zeros(i0.shape, np.int32)
+    best_dx = np.zeros(shape, np.int32)
+    best_dy = np.zeros(shape, np.int32)
     for dx, dy in shifts[1:]:
         c = cost(dx, dy)
         better = c < best - 1e-12 * (1.0 + np.abs(best))
@@ -128,9 +152,9 @@ def flow_block_matching(
     v = best_dy.astype(np.float32)
     if subpixel and r > 0:
         # second pass: costs of the four neighbours of each pixel's best displacement
-        neigh = {k: np.full(i0.shape, np.nan, np.float64) for k in ("xm", "xp", "ym", "yp")}
+        neigh = {k: np.full(shape, np.nan, np.float64) for k in ("xm", "xp", "ym", "yp")}
         for dx, dy in shifts:
-            c = cost(dx, dy)
+            c = full(dx, dy) if kept is None else kept[dx, dy]
             for key, (ox, oy) in {"xm": (1, 0), "xp": (-1, 0), "ym": (0, 1), "yp": (0, -1)}.items():
                 sel = (best_dx == dx + ox) & (best_dy == dy + oy)
                 neigh[key][sel] = c[sel]
@@ -138,4 +162,4 @@ def flow_block_matching(
         ok_y = np.isfinite(neigh["ym"]) & np.isfinite(neigh["yp"])
         u += np.where(ok_x, _parabola(neigh["xm"], best, neigh["xp"]), 0.0).astype(np.float32)
         v += np.where(ok_y, _parabola(neigh["ym"], best, neigh["yp"]), 0.0).astype(np.float32)
-    return np.dstack([u, v])
+    return np.stack([u, v], axis=-1)

@@ -529,19 +529,28 @@ def _merge(
     merge_threshold: float,
     num_layers: int | None,
 ) -> np.ndarray:
-    """Greedily merge layers whose predicted flows agree on their supports."""
+    """Greedily merge layers whose predicted flows agree on their supports.
+
+    A pair's distance depends only on the two layers' predicted flows and supports,
+    so it is computed once and again only after a merge grows one of the supports.
+    """
     h, w = flow.shape[:2]
-    pred = predicted_flow(motions, h, w)
-    supports = list(supports)
+    pred = predicted_flow(motions, h, w).reshape(len(motions), h * w, 2)
+    supports = [np.asarray(s, bool).ravel() for s in supports]
     sizes = [int(s.sum()) for s in supports]
     alive = list(range(len(motions)))
+    dists: dict[tuple[int, int], float] = {}
     while len(alive) > 1:
         best, pair = np.inf, None
         for a_i, a in enumerate(alive):
             for b in alive[a_i + 1 :]:
-                region = supports[a] | supports[b]
-                d = pred[a][region] - pred[b][region]
-                dist = float(np.sqrt(np.mean(np.sum(d * d, axis=1)))) if region.any() else 0.0
+                if (a, b) not in dists:
+                    # RMS endpoint difference over the union of the supports
+                    region = np.flatnonzero(supports[a] | supports[b])
+                    d = pred[a].take(region, axis=0) - pred[b].take(region, axis=0)
+                    d *= d
+                    dists[a, b] = float(np.sqrt(np.mean(d[:, 0] + d[:, 1]))) if len(region) else 0.0
+                dist = dists[a, b]
                 if dist < best:
                     best, pair = dist, (a, b)
         must = num_layers is not None and len(alive) > num_layers
@@ -553,5 +562,6 @@ def _merge(
         supports[a] = supports[a] | supports[b]
         sizes[a] += sizes[b]
         alive.remove(b)
+        dists = {key: val for key, val in dists.items() if a not in key}
     alive.sort()
     return motions[alive]

@@ -169,10 +169,26 @@ def compose_sprites(
     visibility : ndarray of shape (L, T, H, W), float32
         v_{l,t}, the weight of each layer in each composed pixel.
     """
+    frames, vis, _ = _compose(appearances, masks, transforms, order, margin, size)
+    return frames, vis
+
+
+def _compose(appearances, masks, transforms, order, margin, size, warped=None):
+    """`compose_sprites`, also returning the appearances warped to every frame (L, T, H, W, 3).
+
+    `warped`, when given, holds those warps already (of the same appearances) and is
+    used instead of warping again.
+    """
     num, nt = transforms.shape[:2]
     h, w = size
     frames = np.zeros((nt, h, w, 3), np.float32)
     vis = np.zeros((num, nt, h, w), np.float32)
+    if warped is None:
+        warped = np.empty((num, nt, h, w, 3), np.float32)
+        for layer, t in np.ndindex(num, nt):
+            warped[layer, t] = _warp_to_frame(
+                appearances[layer], transforms[layer, t], margin, size
+            )
     for t in range(nt):
         remaining = np.ones((h, w), np.float32)
         for layer in reversed(order):
@@ -185,9 +201,8 @@ def compose_sprites(
             a = np.clip(a, 0.0, 1.0)
             vis[layer, t] = a * remaining
             remaining = remaining * (1.0 - a)
-            app = _warp_to_frame(appearances[layer], transforms[layer, t], margin, size)
-            frames[t] += vis[layer, t][..., None] * app
-    return frames, vis
+            frames[t] += vis[layer, t][..., None] * warped[layer, t]
+    return frames, vis, warped
 
 
 def canvas_visibility(
@@ -233,15 +248,37 @@ def _rmse(frames: np.ndarray, video: np.ndarray) -> float:
     return float(np.sqrt(np.mean((frames - video) ** 2)))
 
 
-def _em(video, app, masks, transforms, order, margin, num_iter, sigma):
-    """EM iterations with fixed transforms; returns the updated model and the RMSE history."""
+def _inside(transforms, margin, size, csize) -> np.ndarray:
+    """Canvas pixels whose transformed position lies inside frame t, (L, T, Hc, Wc) bool."""
+    ones = np.ones(size, np.float32)
+    out = np.empty((*transforms.shape[:2], *csize), bool)
+    for layer, t in np.ndindex(*transforms.shape[:2]):
+        out[layer, t] = _warp_to_canvas(ones, transforms[layer, t], margin, csize) > 0.999
+    return out
+
+
+def _sq_dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared colour distance of two (H, W, 3) images, summed over the channels in order."""
+    d = a - b
+    d *= d
+    return d[..., 0] + d[..., 1] + d[..., 2]
+
+
+def _em(video, app, masks, transforms, order, margin, num_iter, sigma, inside):
+    """EM iterations with fixed transforms; returns the updated model and the RMSE history.
+
+    `inside` is `_inside` of the transforms. The appearances warped to the frames
+    serve the composition, the E-step and the noise estimate of one model, so they
+    are warped once per M-step.
+    """
     nt, h, w = video.shape[:3]
     num = len(app)
     csize = masks.shape[1:]
     history = []
     resp = None
+    warped = None
     for it in range(num_iter + 1):
-        composed, vis = compose_sprites(app, masks, transforms, order, margin, (h, w))
+        composed, vis, warped = _compose(app, masks, transforms, order, margin, (h, w), warped)
         history.append(_rmse(composed, video))
         if it == num_iter:
             break
@@ -249,8 +286,7 @@ def _em(video, app, masks, transforms, order, margin, num_iter, sigma):
         logr = np.empty((num, nt, h, w), np.float64)
         for layer in range(num):
             for t in range(nt):
-                a = _warp_to_frame(app[layer], transforms[layer, t], margin, (h, w))
-                d2 = np.sum((video[t] - a) ** 2, axis=2)
+                d2 = _sq_dist(video[t], warped[layer, t])
                 logr[layer, t] = np.log(np.maximum(vis[layer, t], 1e-6)) - d2 / (2 * sigma**2)
         logr -= logr.max(axis=0, keepdims=True)
         resp = np.exp(logr)
@@ -266,24 +302,25 @@ def _em(video, app, masks, transforms, order, margin, num_iter, sigma):
             front = order[order.index(layer) + 1 :]
             for t in range(nt):
                 r = resp[layer, t].astype(np.float32)
-                free = np.ones((h, w), np.float32)
-                for k in front:
-                    free = free - resp[k, t].astype(np.float32)
-                free = np.clip(free, 0.0, 1.0)
-                inside = (
-                    _warp_to_canvas(
-                        np.ones((h, w), np.float32), transforms[layer, t], margin, csize
-                    )
-                    > 0.999
+                rc = _warp_to_canvas(r, transforms[layer, t], margin, csize) * inside[layer, t]
+                vc = (
+                    _warp_to_canvas(vis[layer, t], transforms[layer, t], margin, csize)
+                    * inside[layer, t]
                 )
-                rc = _warp_to_canvas(r, transforms[layer, t], margin, csize) * inside
-                vc = _warp_to_canvas(vis[layer, t], transforms[layer, t], margin, csize) * inside
                 frame = _warp_to_canvas(video[t], transforms[layer, t], margin, csize)
                 num_app += rc[..., None] * frame
                 den += rc
                 num_vis += vc[..., None] * frame
                 den_vis += vc
-                shown += _warp_to_canvas(free, transforms[layer, t], margin, csize) * inside
+                if layer != order[0]:  # the opaque back layer's mask is not re-estimated
+                    free = np.ones((h, w), np.float32)
+                    for k in front:
+                        free = free - resp[k, t].astype(np.float32)
+                    free = np.clip(free, 0.0, 1.0)
+                    shown += (
+                        _warp_to_canvas(free, transforms[layer, t], margin, csize)
+                        * inside[layer, t]
+                    )
             seen = den > 1e-3
             app[layer][seen] = (num_app[seen] / den[seen][:, None]).astype(np.float32)
             # shown but never responsible: the visibility-weighted mean of the frames
@@ -295,8 +332,8 @@ def _em(video, app, masks, transforms, order, margin, num_iter, sigma):
                 ).astype(np.float32)
         for layer in range(num):
             for t in range(nt):
-                a = _warp_to_frame(app[layer], transforms[layer, t], margin, (h, w))
-                err += float(np.sum(resp[layer, t] * np.sum((video[t] - a) ** 2, axis=2)))
+                warped[layer, t] = _warp_to_frame(app[layer], transforms[layer, t], margin, (h, w))
+                err += float(np.sum(resp[layer, t] * _sq_dist(video[t], warped[layer, t])))
         sigma = float(np.sqrt(max(err / (nt * h * w * 3), 1e-8)))
     labels = (
         np.argmax(resp, axis=0).astype(np.int32)
@@ -361,17 +398,17 @@ def fit_sprites(
     csize = (h + 2 * margin, w + 2 * margin)
     app = np.zeros((num, *csize, 3), np.float32)
     masks = np.zeros((num, *csize), np.float32)
+    inside = _inside(tr, margin, (h, w), csize)
     for layer in range(num):
         acc = np.zeros((*csize, 3), np.float64)
         cnt = np.zeros(csize, np.float64)
         seen = np.zeros(csize, np.float64)
         for t in range(nt):
             sel = (lab[t] == layer).astype(np.float32)
-            inside = _warp_to_canvas(np.ones((h, w), np.float32), tr[layer, t], margin, csize)
             s = _warp_to_canvas(sel, tr[layer, t], margin, csize)
             acc += s[..., None] * _warp_to_canvas(video[t], tr[layer, t], margin, csize)
             cnt += s
-            seen += inside > 0.999
+            seen += inside[layer, t]
         ok = cnt > 1e-3
         app[layer][ok] = (acc[ok] / cnt[ok][:, None]).astype(np.float32)
         masks[layer] = np.where(seen > 0, cnt / np.maximum(seen, 1), 0.0).astype(np.float32)
@@ -384,11 +421,11 @@ def fit_sprites(
     )
     best = None
     for order in orders:
-        cand = _em(video, app.copy(), masks.copy(), tr, order, margin, 1, sigma)
+        cand = _em(video, app.copy(), masks.copy(), tr, order, margin, 1, sigma, inside)
         if best is None or cand[3][-1] < best[0]:
             best = (cand[3][-1], order)
     order = best[1]
     app, masks, sigma, history, labels_out = _em(
-        video, app, masks, tr, order, margin, int(num_iter), sigma
+        video, app, masks, tr, order, margin, int(num_iter), sigma, inside
     )
     return SpriteModel(app, masks, tr, order, margin, sigma, history, labels_out)
