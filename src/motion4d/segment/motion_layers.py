@@ -116,10 +116,16 @@ def predicted_flow(motion: np.ndarray, height: int, width: int) -> np.ndarray:
     ys, xs = np.mgrid[0:height, 0:width].astype(np.float64)
     out = np.empty((len(m), height, width, 2), np.float32)
     for k, mk in enumerate(m):
-        w = mk[2, 0] * xs + mk[2, 1] * ys + mk[2, 2]
-        w = np.where(np.abs(w) < 1e-12, 1e-12, w)
-        out[k, ..., 0] = (mk[0, 0] * xs + mk[0, 1] * ys + mk[0, 2]) / w - xs
-        out[k, ..., 1] = (mk[1, 0] * xs + mk[1, 1] * ys + mk[1, 2]) / w - ys
+        px = mk[0, 0] * xs + mk[0, 1] * ys + mk[0, 2]
+        py = mk[1, 0] * xs + mk[1, 1] * ys + mk[1, 2]
+        if not (mk[2, 0] == mk[2, 1] == 0.0 and mk[2, 2] == 1.0):
+            # projective: divide by w (an affine motion's w is exactly 1)
+            w = mk[2, 0] * xs + mk[2, 1] * ys + mk[2, 2]
+            w = np.where(np.abs(w) < 1e-12, 1e-12, w)
+            px /= w
+            py /= w
+        out[k, ..., 0] = px - xs
+        out[k, ..., 1] = py - ys
     return out[0] if single else out
 
 
@@ -332,7 +338,10 @@ def assign_to_motions(
     if sigma > 0:
         known = np.isfinite(r2)
         num = ndimage.gaussian_filter(np.where(known, r2, 0.0), (0, sigma, sigma))
-        den = ndimage.gaussian_filter(known.astype(np.float64), (0, sigma, sigma))
+        if len(known) and (known == known[:1]).all():  # same unknowns for every motion
+            den = ndimage.gaussian_filter(known[0].astype(np.float64), sigma)[None]
+        else:
+            den = ndimage.gaussian_filter(known.astype(np.float64), (0, sigma, sigma))
         r2 = np.where(den > 1e-6, num / np.maximum(den, 1e-6), np.nan)
     filled = np.where(np.isfinite(r2), r2, np.inf)
     labels = np.argmin(filled, axis=0).astype(np.int32)
