@@ -116,10 +116,16 @@ def predicted_flow(motion: np.ndarray, height: int, width: int) -> np.ndarray:
     ys, xs = np.mgrid[0:height, 0:width].astype(np.float64)
     out = np.empty((len(m), height, width, 2), np.float32)
     for k, mk in enumerate(m):
-        w = mk[2, 0] * xs + mk[2, 1] * ys + mk[2, 2]
-        w = np.where(np.abs(w) < 1e-12, 1e-12, w)
-        out[k, ..., 0] = (mk[0, 0] * xs + mk[0, 1] * ys + mk[0, 2]) / w - xs
-        out[k, ..., 1] = (mk[1, 0] * xs + mk[1, 1] * ys + mk[1, 2]) / w - ys
+        px = mk[0, 0] * xs + mk[0, 1] * ys + mk[0, 2]
+        py = mk[1, 0] * xs + mk[1, 1] * ys + mk[1, 2]
+        if not (mk[2, 0] == mk[2, 1] == 0.0 and mk[2, 2] == 1.0):
+            # projective: divide by w (an affine motion's w is exactly 1)
+            w = mk[2, 0] * xs + mk[2, 1] * ys + mk[2, 2]
+            w = np.where(np.abs(w) < 1e-12, 1e-12, w)
+            px /= w
+            py /= w
+        out[k, ..., 0] = px - xs
+        out[k, ..., 1] = py - ys
     return out[0] if single else out
 
 
@@ -332,7 +338,10 @@ def assign_to_motions(
     if sigma > 0:
         known = np.isfinite(r2)
         num = ndimage.gaussian_filter(np.where(known, r2, 0.0), (0, sigma, sigma))
-        den = ndimage.gaussian_filter(known.astype(np.float64), (0, sigma, sigma))
+        if len(known) and (known == known[:1]).all():  # same unknowns for every motion
+            den = ndimage.gaussian_filter(known[0].astype(np.float64), sigma)[None]
+        else:
+            den = ndimage.gaussian_filter(known.astype(np.float64), (0, sigma, sigma))
         r2 = np.where(den > 1e-6, num / np.maximum(den, 1e-6), np.nan)
     filled = np.where(np.isfinite(r2), r2, np.inf)
     labels = np.argmin(filled, axis=0).astype(np.int32)
@@ -529,19 +538,28 @@ def _merge(
     merge_threshold: float,
     num_layers: int | None,
 ) -> np.ndarray:
-    """Greedily merge layers whose predicted flows agree on their supports."""
+    """Greedily merge layers whose predicted flows agree on their supports.
+
+    A pair's distance depends only on the two layers' predicted flows and supports,
+    so it is computed once and again only after a merge grows one of the supports.
+    """
     h, w = flow.shape[:2]
-    pred = predicted_flow(motions, h, w)
-    supports = list(supports)
+    pred = predicted_flow(motions, h, w).reshape(len(motions), h * w, 2)
+    supports = [np.asarray(s, bool).ravel() for s in supports]
     sizes = [int(s.sum()) for s in supports]
     alive = list(range(len(motions)))
+    dists: dict[tuple[int, int], float] = {}
     while len(alive) > 1:
         best, pair = np.inf, None
         for a_i, a in enumerate(alive):
             for b in alive[a_i + 1 :]:
-                region = supports[a] | supports[b]
-                d = pred[a][region] - pred[b][region]
-                dist = float(np.sqrt(np.mean(np.sum(d * d, axis=1)))) if region.any() else 0.0
+                if (a, b) not in dists:
+                    # RMS endpoint difference over the union of the supports
+                    region = np.flatnonzero(supports[a] | supports[b])
+                    d = pred[a].take(region, axis=0) - pred[b].take(region, axis=0)
+                    d *= d
+                    dists[a, b] = float(np.sqrt(np.mean(d[:, 0] + d[:, 1]))) if len(region) else 0.0
+                dist = dists[a, b]
                 if dist < best:
                     best, pair = dist, (a, b)
         must = num_layers is not None and len(alive) > num_layers
@@ -553,5 +571,6 @@ def _merge(
         supports[a] = supports[a] | supports[b]
         sizes[a] += sizes[b]
         alive.remove(b)
+        dists = {key: val for key, val in dists.items() if a not in key}
     alive.sort()
     return motions[alive]
