@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 import time
 from dataclasses import asdict, replace
@@ -133,10 +134,15 @@ def _split_score(model, views, far=6.0):
     return tuple(10 * np.log10(1 / max(np.concatenate(err[k]).mean(), 1e-10)) for k in (1, 0))
 
 
-def fit_variant(train, init, background, reset_every, prune_large, iters, budget, seed, num):
-    """Fit one variant; returns (model, iterations done, seconds, init source, #init)."""
+def fit_variant(
+    train, init, background, reset_every, prune_large, iters, budget, seed, num, overrides=None
+):
+    """Fit one variant; returns (model, iterations done, (wall s, CPU s), init source, #init).
+
+    `overrides` are `DensifyStrategy` fields given to `static_fit_config` (``--set``).
+    """
     bg = {"black": (0.0, 0.0, 0.0), "white": (1.0, 1.0, 1.0), "dataset": train.background}
-    densify = {"reset_every": reset_every}
+    densify = {"reset_every": reset_every, **(overrides or {})}
     if not prune_large:
         densify.update(prune_scale3d=None, prune_scale2d=None)
     elif prune_large == "no2d":
@@ -160,10 +166,14 @@ def fit_variant(train, init, background, reset_every, prune_large, iters, budget
     n0 = len(g)
     init_s = time.perf_counter() - t0
     t0 = time.perf_counter()  # the budget is for the fit; the start is timed apart
+    c0 = time.process_time()
     done = [0]
 
     def cb(step, info):
         done[0] = step + 1
+        if step % 200 == 0:
+            cpu = time.process_time() - c0
+            print(f"  step {step}: {info['num']} Gaussians, {cpu:.0f} CPU s", file=sys.stderr)
         if time.perf_counter() - t0 > budget:
             raise _Budget
 
@@ -172,7 +182,7 @@ def fit_variant(train, init, background, reset_every, prune_large, iters, budget
     except _Budget:
         for k in g.params:
             g.params[k] = g.params[k].detach()
-    elapsed = time.perf_counter() - t0
+    elapsed = time.perf_counter() - t0, time.process_time() - c0
     meta = {"background": list(cfg.background), "times": [0.0]}
     return StaticModel(g, meta), done[0], elapsed, f"{source} ({init_s:.0f} s)", n0
 
@@ -187,23 +197,33 @@ def spheres(args):
         test = load_scene(Path(tmp) / "s", "test")
     print(f"{args.scene} scene, {args.size} px, 12 train / {len(test.images)} test views")
     print(
-        "| variant | start | init points | iters done | Gaussians | fit s | load "
+        "| variant | start | init points | iters done | Gaussians | fit s | CPU s | load "
         "| train PSNR dB | held-out PSNR dB | held-out SSIM | held-out sky dB "
         "| held-out objects dB |"
     )
-    print("|---|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|")
+    print("|---|---|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|")
     for name in args.variants.split(","):
         init, bg, reset, prune = VARIANTS[name]
         l0 = os.getloadavg()[0]
         model, done, sec, source, n0 = fit_variant(
-            train, init, bg, reset, prune, args.iters, args.budget, args.seed, args.num_init
+            train,
+            init,
+            bg,
+            reset,
+            prune,
+            args.iters,
+            args.budget,
+            args.seed,
+            args.num_init,
+            _overrides(args.set),
         )
         l1 = os.getloadavg()[0]
         tr, _ = _score(model, train)
         te, se = _score(model, test)
         sky, obj = _split_score(model, sc.test)
         print(
-            f"| {name} | {source} | {n0} | {done} | {len(model.gaussians)} | {sec:.0f} | "
+            f"| {name} | {source} | {n0} | {done} | {len(model.gaussians)} | {sec[0]:.0f} | "
+            f"{sec[1]:.0f} | "
             f"{l0:.1f}-{l1:.1f} | {tr:.2f} | {te:.2f} | {se:.3f} | {sky:.2f} | {obj:.2f} |",
             flush=True,
         )
@@ -244,10 +264,21 @@ def mujoco(args):
             te, se = _score(model, test)
             print(
                 f"| {d.name} | {bg} {train.background[0]:.0f} | {train.width}x{train.height} | "
-                f"{source} | {done} | {len(model.gaussians)} | {sec:.0f} | {l0:.1f}-{l1:.1f} | "
+                f"{source} | {done} | {len(model.gaussians)} | {sec[0]:.0f} | {l0:.1f}-{l1:.1f} | "
                 f"{tr:.2f} | {te:.2f} | {se:.3f} |",
                 flush=True,
             )
+
+
+def _overrides(text):
+    """``--set`` text ``name=value,...`` as `DensifyStrategy` fields (numbers or None)."""
+    out = {}
+    for item in filter(None, text.split(",")):
+        name, _, value = item.partition("=")
+        out[name.strip()] = None if value.strip() == "None" else float(value)
+        if out[name.strip()] is not None and out[name.strip()].is_integer():
+            out[name.strip()] = int(out[name.strip()])
+    return out
 
 
 def main() -> None:
@@ -264,6 +295,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument(
         "--variants", default="before,frustum,triangulate,stereo,auto,depth,+reset,+prune"
+    )
+    parser.add_argument(
+        "--set", default="", help="DensifyStrategy fields for every variant: name=value,..."
     )
     parser.add_argument("--backgrounds", default="dataset,black")
     parser.add_argument("--scenes", default="", help="comma-separated MuJoCo scene names")
