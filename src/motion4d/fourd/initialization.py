@@ -144,6 +144,17 @@ def _in_view(cameras: Sequence[Camera], pts: np.ndarray) -> np.ndarray:
     return out
 
 
+def _pixel_rays(cam: Camera, image: np.ndarray, n: int, gen: np.random.Generator):
+    """Camera-frame rays (z = 1) through `n` random points of the image, and their colours."""
+    u = gen.uniform(0, cam.width, n)
+    w = gen.uniform(0, cam.height, n)
+    rays = np.column_stack([u, w, np.ones(n)]) @ np.linalg.inv(cam.K).T
+    cols = image[
+        np.minimum(w.astype(int), cam.height - 1), np.minimum(u.astype(int), cam.width - 1)
+    ]
+    return rays, cols
+
+
 def common_view_points(
     cameras: Sequence[Camera],
     images: Sequence[np.ndarray],
@@ -178,16 +189,10 @@ def common_view_points(
         for v in np.unique(vi):
             sel = np.nonzero(vi == v)[0]
             c = cams[v]
-            u = gen.uniform(0, c.width, len(sel))
-            w = gen.uniform(0, c.height, len(sel))
+            rays, cols[sel] = _pixel_rays(c, images[v], len(sel), gen)
             dist = np.linalg.norm(-(c.R.T @ c.t) - target)
             z = dist * np.exp(gen.uniform(*np.log(depth_range), len(sel)))
-            rays = np.column_stack([u, w, np.ones(len(sel))]) @ np.linalg.inv(c.K).T
             pts[sel] = (rays * z[:, None] - c.t) @ c.R
-            img = images[v]
-            cols[sel] = img[
-                np.minimum(w.astype(int), c.height - 1), np.minimum(u.astype(int), c.width - 1)
-            ]
         ok = _in_view(cams, pts).sum(0) >= need
         pts_out.append(pts[ok])
         col_out.append(cols[ok])
@@ -246,18 +251,13 @@ def background_points(
     cols = np.empty((num, 3))
     for v in np.unique(vi):
         sel = np.nonzero(vi == v)[0]
-        c = cams[v]
-        u = gen.uniform(0, c.width, len(sel))
-        w = gen.uniform(0, c.height, len(sel))
-        rays = (np.column_stack([u, w, np.ones(len(sel))]) @ np.linalg.inv(c.K).T) @ c.R
+        rays, cols[sel] = _pixel_rays(cams[v], images[v], len(sel), gen)
+        rays = rays @ cams[v].R
         rays /= np.linalg.norm(rays, axis=1, keepdims=True)
         o = cen[v] - target  # |o + s d| = radius, the root with s > 0
         b = rays @ o
         s = -b + np.sqrt(b * b - o @ o + radius**2)
         pts[sel] = cen[v] + s[:, None] * rays
-        cols[sel] = images[v][
-            np.minimum(w.astype(int), c.height - 1), np.minimum(u.astype(int), c.width - 1)
-        ]
     return pts, cols
 
 
