@@ -32,9 +32,15 @@ object pixels.
 cameras, one per time) at ``--max-size`` px, static baseline (``fit4d`` defaults)
 on the dataset's white background against black, scored on ``transforms_test.json``.
 
+``--set name=value,...`` changes `DensifyStrategy` fields of every variant's schedule
+(`static_fit_config`); ``CPU s`` is the fit's process time (the start excluded), the
+number to read on a loaded machine.
+
 Usage::
 
     python benchmarks/fourd.py --suite spheres --size 128 --iters 2000 --budget 300
+    python benchmarks/fourd.py --size 128 --iters 2000 --budget 1e5 --variants +prune \
+        --scene spheres --set grad_threshold=0.0002
     python benchmarks/fourd.py --suite mujoco --data ../shared/data/fourd --max-size 200
 """
 
