@@ -39,8 +39,7 @@ number to read on a loaded machine.
 Usage::
 
     python benchmarks/fourd.py --suite spheres --size 128 --iters 2000 --budget 300
-    python benchmarks/fourd.py --size 128 --iters 2000 --budget 1e5 --variants +prune \
-        --scene spheres --set grad_threshold=0.0002
+    python benchmarks/fourd.py --iters 2000 --budget 1e5 --variants +prune --scene static
     python benchmarks/fourd.py --suite mujoco --data ../shared/data/fourd --max-size 200
 """
 
