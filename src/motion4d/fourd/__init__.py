@@ -33,7 +33,6 @@ from motion4d.fourd.gaussians import PARAM_NAMES, Gaussians
 from motion4d.fourd.initialization import (
     INIT_METHODS,
     InitPoints,
-    background_points,
     common_view_points,
     initial_points,
     points_from_depth,
@@ -87,7 +86,6 @@ __all__ = [
     "SpaceTimeDensify",
     "StaticModel",
     "VariationCurves",
-    "background_points",
     "common_view_points",
     "composite",
     "covariance_3d",

@@ -20,11 +20,7 @@ in this order:
    box.
 
 ``auto`` takes the first that applies and tops sparse triangulated points up with
-common-view points, so that untextured or distant regions have Gaussians too; when the
-matched points reach beyond the cameras (a distant background, a sky), it also seeds
-points on a background sphere at the far end of their distances (`background_points`),
-as unbounded captures are started ([4]_): stereo matches few pixels of a distant,
-finely textured background, and the fit cannot grow Gaussians where none start.
+common-view points, so that untextured or distant regions have Gaussians too.
 
 References
 ----------
@@ -33,9 +29,6 @@ References
 .. [2] R. Hartley, A. Zisserman, "Multiple View Geometry in Computer Vision", 2nd
    ed., Cambridge University Press, 2004.
 .. [3] R. T. Collins, "A space-sweep approach to true multi-image matching", CVPR 1996.
-.. [4] J. T. Barron, B. Mildenhall, D. Verbin, P. P. Srinivasan, P. Hedman, "Mip-NeRF
-   360: Unbounded Anti-Aliased Neural Radiance Fields", CVPR 2022 (the far background
-   of an unbounded scene modelled at a bounded distance).
 """
 
 from __future__ import annotations
@@ -51,7 +44,6 @@ from motion4d.types import Camera
 __all__ = [
     "INIT_METHODS",
     "InitPoints",
-    "background_points",
     "common_view_points",
     "initial_points",
     "points_from_depth",
@@ -144,17 +136,6 @@ def _in_view(cameras: Sequence[Camera], pts: np.ndarray) -> np.ndarray:
     return out
 
 
-def _pixel_rays(cam: Camera, image: np.ndarray, n: int, gen: np.random.Generator):
-    """Camera-frame rays (z = 1) through `n` random points of the image, and their colours."""
-    u = gen.uniform(0, cam.width, n)
-    w = gen.uniform(0, cam.height, n)
-    rays = np.column_stack([u, w, np.ones(n)]) @ np.linalg.inv(cam.K).T
-    cols = image[
-        np.minimum(w.astype(int), cam.height - 1), np.minimum(u.astype(int), cam.width - 1)
-    ]
-    return rays, cols
-
-
 def common_view_points(
     cameras: Sequence[Camera],
     images: Sequence[np.ndarray],
@@ -189,10 +170,16 @@ def common_view_points(
         for v in np.unique(vi):
             sel = np.nonzero(vi == v)[0]
             c = cams[v]
-            rays, cols[sel] = _pixel_rays(c, images[v], len(sel), gen)
+            u = gen.uniform(0, c.width, len(sel))
+            w = gen.uniform(0, c.height, len(sel))
             dist = np.linalg.norm(-(c.R.T @ c.t) - target)
             z = dist * np.exp(gen.uniform(*np.log(depth_range), len(sel)))
+            rays = np.column_stack([u, w, np.ones(len(sel))]) @ np.linalg.inv(c.K).T
             pts[sel] = (rays * z[:, None] - c.t) @ c.R
+            img = images[v]
+            cols[sel] = img[
+                np.minimum(w.astype(int), c.height - 1), np.minimum(u.astype(int), c.width - 1)
+            ]
         ok = _in_view(cams, pts).sum(0) >= need
         pts_out.append(pts[ok])
         col_out.append(cols[ok])
@@ -203,62 +190,6 @@ def common_view_points(
     if len(pts) < 2:
         raise ValueError("the training cameras share no common view to initialise from")
     return pts, np.concatenate(col_out)[:num]
-
-
-def background_points(
-    cameras: Sequence[Camera],
-    images: Sequence[np.ndarray],
-    num: int,
-    *,
-    radius: float,
-    rng: int | np.random.Generator | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Points on a sphere of `radius` around the cameras' common target, where they look.
-
-    Rays through random pixels of random training cameras meet the sphere (centred at the
-    point nearest to all optical axes) at their far intersection; each point takes its
-    pixel's colour. A background seen from every camera (a sky, a distant wall) then
-    starts with Gaussians spread over all of it, at a distance the fit refines.
-
-    Parameters
-    ----------
-    cameras : sequence of Camera
-    images : sequence of ndarray of shape (H, W, 3)
-    num : int
-        Points returned.
-    radius : float
-        Sphere radius; must exceed every camera's distance to the target.
-    rng : int, Generator or None
-
-    Returns
-    -------
-    points : ndarray of shape (num, 3)
-    colors : ndarray of shape (num, 3)
-
-    Raises
-    ------
-    ValueError
-        If a camera lies on or outside the sphere.
-    """
-    cams = list(cameras)
-    target = _look_point(cams)
-    cen = _centres(cams)
-    if np.linalg.norm(cen - target, axis=1).max() >= radius:
-        raise ValueError(f"background radius {radius:g} does not enclose the cameras")
-    gen = np.random.default_rng(rng)
-    vi = gen.integers(0, len(cams), num)
-    pts = np.empty((num, 3))
-    cols = np.empty((num, 3))
-    for v in np.unique(vi):
-        sel = np.nonzero(vi == v)[0]
-        rays, cols[sel] = _pixel_rays(cams[v], images[v], len(sel), gen)
-        rays = rays @ cams[v].R
-        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-        o = cen[v] - target  # |o + s d| = radius, the root with s > 0
-        b = rays @ o
-        s = -b + np.sqrt(b * b - o @ o + radius**2)
-        pts[sel] = cen[v] + s[:, None] * rays
-    return pts, cols
 
 
 def _fundamental(c0: Camera, c1: Camera) -> np.ndarray:
@@ -518,10 +449,7 @@ def initial_points(
     min_triangulated : int, default 500
         With "auto", triangulated + stereo points are used when at least this many
         survive; they are then topped up with common-view points (a tenth of their
-        number) so that regions no view pair matched start with some Gaussians, and,
-        when their far end (99th percentile of the distances to the cameras' common
-        target) lies beyond every camera, with as many `background_points` on a
-        sphere of that radius (source ``+background``).
+        number) so that regions no view pair matched start with some Gaussians.
     rng : int, Generator or None
 
     Returns
@@ -553,17 +481,11 @@ def initial_points(
     if have >= min_triangulated:
         pts = np.concatenate([p[0] for p in parts])
         cols = np.concatenate([p[1] for p in parts])
-        target = _look_point(scene.cameras)
-        far = float(np.quantile(np.linalg.norm(pts - target, axis=1), 0.99))
         pts, cols = _subsample(pts, cols, num, gen)
-        top = max(len(pts) // 10, 2)
-        extra = [common_view_points(scene.cameras, scene.images, top, rng=gen)]
-        if far > np.linalg.norm(_centres(scene.cameras) - target, axis=1).max():
-            extra.append(background_points(scene.cameras, scene.images, top, radius=far, rng=gen))
-            names.append("background")
+        extra = common_view_points(scene.cameras, scene.images, max(len(pts) // 10, 2), rng=gen)
         return InitPoints(
-            np.concatenate([pts, *(e[0] for e in extra)]),
-            np.concatenate([cols, *(e[1] for e in extra)]),
+            np.concatenate([pts, extra[0]]),
+            np.concatenate([cols, extra[1]]),
             source="+".join(names),
         )
     return InitPoints(*_from_frustum(scene, num, gen), source="frustum")
