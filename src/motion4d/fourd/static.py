@@ -47,7 +47,8 @@ def static_fit_config(
     training views the paper's value grew the synthetic ``spheres`` scene (issue 12's
     kind of held-out scene) to 48k Gaussians that reproduced the training views and
     generalised worse (29.4 against 31.8 dB on its held-out views at 2000 steps, with
-    26k Gaussians; benchmarks/RESULTS.md).
+    26k Gaussians; on ``static`` 29.45 against 28.93 dB with 38k and 26k Gaussians;
+    benchmarks/RESULTS.md).
     `densify` overrides `DensifyStrategy` fields.
     """
     stop = int(0.6 * iters)
