@@ -165,23 +165,3 @@ def test_run_fit_batch_renders_several_views_per_step_and_averages_their_loss():
     assert first[0] != pytest.approx(losses[0], rel=1e-3)
     with pytest.raises(ValueError, match="batch"):
         FitConfig(batch=0)
-
-
-def test_static_recipe_densifies_above_twice_the_paper_gradient():
-    # the paper's 0.0002 over-grew 12-view scenes; the static recipe uses 0.0004, overridable
-    cfg = static_fit_config(2000)
-    assert cfg.densify.grad_threshold == pytest.approx(2 * DensifyStrategy().grad_threshold)
-    assert static_fit_config(2000, grad_threshold=0.0002).densify.grad_threshold == 0.0002
-    n = 8
-    params = {
-        "means": torch.zeros(n, 3),
-        "scales": torch.full((n, 3), -6.0),
-        "quats": torch.tensor([[1.0, 0, 0, 0]]).repeat(n, 1),
-        "opacities": torch.zeros(n),
-    }
-    state = cfg.densify.initialize_state(n)
-    state["grad"][:] = torch.linspace(0.0001, 0.0008, n)
-    state["count"][:] = 1
-    clone, split = cfg.densify.select(params, state, 1.0, 100)
-    assert not split.any()
-    np.testing.assert_array_equal(clone.numpy(), state["grad"].numpy() >= 0.0004)

@@ -42,23 +42,11 @@ def static_fit_config(
     [1]_ densifies from step 500 to 15000 of 30000 (every 100) and resets opacities every
     3000; scaled to `iters`, densification runs from ``min(100, stop)`` to
     ``stop = 0.6 iters`` so the last 40 % refine a fixed set, and the opacity reset
-    interval is a fifth of `stop` (`DensifyStrategy.reset_interval`). The densification
-    gradient threshold is 0.0004, twice [1]_'s (`DensifyStrategy`'s default): with a dozen
-    training views the paper's value grew the synthetic ``spheres`` scene (issue 12's
-    kind of held-out scene) to 48k Gaussians that reproduced the training views and
-    generalised worse (29.4 against 31.8 dB on its held-out views at 2000 steps, with
-    26k Gaussians; on ``static`` 29.45 against 28.93 dB with 38k and 26k Gaussians;
-    benchmarks/RESULTS.md).
+    interval is a fifth of `stop` (`DensifyStrategy.reset_interval`).
     `densify` overrides `DensifyStrategy` fields.
     """
     stop = int(0.6 * iters)
-    opts = {
-        "start": min(100, stop),
-        "stop": stop,
-        "every": 100,
-        "grad_threshold": 0.0004,
-        "max_gaussians": max_gaussians,
-    }
+    opts = {"start": min(100, stop), "stop": stop, "every": 100, "max_gaussians": max_gaussians}
     opts.update(densify)
     return FitConfig(iters=iters, seed=seed, background=background, densify=DensifyStrategy(**opts))
 
