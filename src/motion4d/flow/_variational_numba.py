@@ -12,21 +12,16 @@ from numba import njit, prange
 
 @njit(cache=True, fastmath=True, inline="always")
 def _rof_primal(image, px, py, th, g):  # pragma: no cover - numba
-    """Write the primal ``g = image + theta * div p`` (negative adjoint of forward differences).
-
-    The first row and column are handled apart so that the inner loops have no branch.
-    """
+    """Write the primal ``g = image + theta * div p`` (negative adjoint of forward differences)."""
     h, w = image.shape
     for y in prange(h):
-        up = py[y - 1, 0] if y > 0 else np.float32(0.0)
-        g[y, 0] = image[y, 0] + th * (px[y, 0] + py[y, 0] - up)
-        if y > 0:
-            for x in range(1, w):
-                d = px[y, x] - px[y, x - 1] + py[y, x] - py[y - 1, x]
-                g[y, x] = image[y, x] + th * d
-        else:
-            for x in range(1, w):
-                g[y, x] = image[y, x] + th * (px[y, x] - px[y, x - 1] + py[y, x])
+        for x in range(w):
+            d = px[y, x] + py[y, x]
+            if x > 0:
+                d -= px[y, x - 1]
+            if y > 0:
+                d -= py[y - 1, x]
+            g[y, x] = image[y, x] + th * d
 
 
 @njit(cache=True, fastmath=True, parallel=True)
@@ -36,8 +31,6 @@ def _rof_dual(image: np.ndarray, theta: float, num_iter: int) -> np.ndarray:
     Minimises ``TV(s) + |s - image|^2 / (2 theta)`` through its dual:
     ``s = image + theta * div p`` with ``|p| <= 1``, step ``1 / (4 theta)``,
     forward differences for the gradient and their negative adjoint for the divergence.
-    The last column of ``p_x`` and the last row of ``p_y`` stay 0 (Neumann boundary);
-    the loops treat them apart so that the inner loops have no branch.
     """
     h, w = image.shape
     px = np.zeros((h, w), np.float32)
@@ -45,28 +38,26 @@ def _rof_dual(image: np.ndarray, theta: float, num_iter: int) -> np.ndarray:
     g = np.empty((h, w), np.float32)
     step = np.float32(1.0 / (4.0 * theta))
     th = np.float32(theta)
-    one = np.float32(1.0)
     for _ in range(num_iter):
         _rof_primal(image, px, py, th, g)
         for y in prange(h):
-            if y < h - 1:
-                for x in range(w - 1):
-                    qx = px[y, x] + step * (g[y, x + 1] - g[y, x])
-                    qy = py[y, x] + step * (g[y + 1, x] - g[y, x])
-                    n = max(one, np.sqrt(qx * qx + qy * qy))
-                    px[y, x] = qx / n
-                    py[y, x] = qy / n
-                qy = py[y, w - 1] + step * (g[y + 1, w - 1] - g[y, w - 1])
-                py[y, w - 1] = qy / max(one, abs(qy))
-            else:
-                for x in range(w - 1):
-                    qx = px[y, x] + step * (g[y, x + 1] - g[y, x])
-                    px[y, x] = qx / max(one, abs(qx))
+            for x in range(w):
+                gx = g[y, x + 1] - g[y, x] if x < w - 1 else np.float32(0.0)
+                gy = g[y + 1, x] - g[y, x] if y < h - 1 else np.float32(0.0)
+                qx = px[y, x] + step * gx
+                qy = py[y, x] + step * gy
+                n = np.sqrt(qx * qx + qy * qy)
+                if n > 1.0:
+                    qx /= n
+                    qy /= n
+                # the last column / row of p stays 0 (Neumann boundary)
+                px[y, x] = qx if x < w - 1 else np.float32(0.0)
+                py[y, x] = qy if y < h - 1 else np.float32(0.0)
     _rof_primal(image, px, py, th, g)
     return g
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
+@njit(cache=True, fastmath=True)
 def _penalty_weight(r2: float, alpha: float, epsilon2: float, exponent: float) -> float:
     """IRLS weight rho'(x) / x of the GNC-blended penalty at ``x^2 = r2``.
 
@@ -79,61 +70,32 @@ def _penalty_weight(r2: float, alpha: float, epsilon2: float, exponent: float) -
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _sor_row(y, s, w, cf, eo, uo, vo, ui, vi, om):
-    """One over-relaxed block Gauss-Seidel update of the pixels ``x = s + 2 i`` of row `y`.
-
-    Colour-compacted layout (see `_irls_sor`): the pixels of one colour are contiguous,
-    so the loop vectorises. `cf` holds this colour's channels (c1, c2, m11, m12, m22 and
-    the weights of the edges to the right, eu, ev, and below, su, sv), `eo` the other
-    colour's; `uo`, `vo` the other colour's flow, `ui`, `vi` this colour's (updated).
-    The left / right neighbours of compacted pixel i are the other colour's
-    ``i + s - 1`` and ``i + s`` in the same row, the upper / lower ones its ``i`` in the
-    rows above and below.
-    """
+def _sor_row(y, start, w, c1, c2, m11, m12, m22, eu, ev, su_, sv_, uu, vv, om):
+    """One over-relaxed block Gauss-Seidel update of every other pixel of row `y`."""
     yp = y + 1
-    for i in range(1, (w - s + 1) // 2 + 1):
-        lf = i + s - 1
-        rt = i + s
+    for x in range(start, w, 2):
+        xp = x + 1
         b1 = (
-            cf[0, yp, i]
-            + eo[5, yp, lf] * uo[yp, lf]
-            + cf[5, yp, i] * uo[yp, rt]
-            + eo[7, yp - 1, i] * uo[yp - 1, i]
-            + cf[7, yp, i] * uo[yp + 1, i]
+            c1[y, x]
+            + eu[yp, xp - 1] * uu[yp, xp - 1]
+            + eu[yp, xp] * uu[yp, xp + 1]
+            + su_[yp - 1, xp] * uu[yp - 1, xp]
+            + su_[yp, xp] * uu[yp + 1, xp]
         )
         b2 = (
-            cf[1, yp, i]
-            + eo[6, yp, lf] * vo[yp, lf]
-            + cf[6, yp, i] * vo[yp, rt]
-            + eo[8, yp - 1, i] * vo[yp - 1, i]
-            + cf[8, yp, i] * vo[yp + 1, i]
+            c2[y, x]
+            + ev[yp, xp - 1] * vv[yp, xp - 1]
+            + ev[yp, xp] * vv[yp, xp + 1]
+            + sv_[yp - 1, xp] * vv[yp - 1, xp]
+            + sv_[yp, xp] * vv[yp + 1, xp]
         )
-        nu = cf[2, yp, i] * b1 + cf[3, yp, i] * b2
-        nv = cf[3, yp, i] * b1 + cf[4, yp, i] * b2
-        ui[yp, i] += om * (nu - ui[yp, i])
-        vi[yp, i] += om * (nv - vi[yp, i])
+        nu = m11[y, x] * b1 + m12[y, x] * b2
+        nv = m12[y, x] * b1 + m22[y, x] * b2
+        uu[yp, xp] += om * (nu - uu[yp, xp])
+        vv[yp, xp] += om * (nv - vv[yp, xp])
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def _colour_copy(full, red, black, to_colours):  # pragma: no cover - numba
-    """Copy a (h, w) array into its colour-compacted halves or back (`to_colours` False).
-
-    Pixel (y, x) of colour ``(x + y) % 2`` (0 red, 1 black) is ``[y + 1, x // 2 + 1]`` of
-    its half (one pixel of zero padding all round).
-    """
-    h, w = full.shape
-    for y in prange(h):
-        for colour in range(2):
-            half = red if colour == 0 else black
-            s = (y + colour) % 2
-            for i in range(1, (w - s + 1) // 2 + 1):
-                if to_colours:
-                    half[y + 1, i] = full[y, s + 2 * i - 2]
-                else:
-                    full[y, s + 2 * i - 2] = half[y + 1, i]
-
-
-@njit(cache=True, fastmath=True, parallel=True, error_model="numpy")
+@njit(cache=True, fastmath=True, parallel=True)
 def _irls_sor(
     ix: np.ndarray,
     iy: np.ndarray,
@@ -169,10 +131,6 @@ def _irls_sor(
     (``eps = match_epsilon``), adds the IRLS weight ``wm = mw / sqrt(e^2 + eps^2)`` to both
     diagonal entries and ``wm (mu, mv)`` to the right-hand side; `mw` of shape (1, 1)
     disables it.
-
-    Every array is colour-compacted: pixel (y, x) of colour ``(x + y) % 2`` (0 red,
-    1 black) sits at ``[y + 1, x // 2 + 1]`` of its colour's arrays (zero padded), so
-    that a sweep reads contiguous memory (`_sor_row`).
     """
     h, w = ix.shape
     eps2 = np.float32(epsilon * epsilon)
@@ -180,93 +138,80 @@ def _irls_sor(
     al = np.float32(alpha)
     ex = np.float32(exponent)
     om = np.float32(omega)
-    # per colour, zero padded: channels c1, c2, m11, m12, m22 and the weights of the
-    # pixel's edges to the right (eu, ev) and below (su, sv); the total flow (U, V)
-    half_w = (w + 1) // 2 + 2
-    red = np.zeros((9, h + 2, half_w), np.float32)
-    black = np.zeros((9, h + 2, half_w), np.float32)
-    u_red = np.zeros((h + 2, half_w), np.float32)
-    v_red = np.zeros((h + 2, half_w), np.float32)
-    u_black = np.zeros((h + 2, half_w), np.float32)
-    v_black = np.zeros((h + 2, half_w), np.float32)
+    # total flow, padded by one pixel; edge weights padded with zeros at the border
+    uu = np.zeros((h + 2, w + 2), np.float32)
+    vv = np.zeros((h + 2, w + 2), np.float32)
+    eu = np.zeros((h + 2, w + 2), np.float32)  # edge (y, x) - (y, x + 1), padded coords
+    ev = np.zeros((h + 2, w + 2), np.float32)
+    su_ = np.zeros((h + 2, w + 2), np.float32)  # edge (y, x) - (y + 1, x), padded coords
+    sv_ = np.zeros((h + 2, w + 2), np.float32)
+    m11 = np.empty((h, w), np.float32)
+    m12 = np.empty((h, w), np.float32)
+    m22 = np.empty((h, w), np.float32)
+    c1 = np.empty((h, w), np.float32)
+    c2 = np.empty((h, w), np.float32)
     matched = mw.shape[0] == h and mw.shape[1] == w
     meps2 = np.float32(match_epsilon * match_epsilon)
-    _colour_copy(u0 + du, u_red, u_black, True)
-    _colour_copy(v0 + dv, v_red, v_black, True)
+    for y in range(h):
+        for x in range(w):
+            uu[y + 1, x + 1] = u0[y, x] + du[y, x]
+            vv[y + 1, x + 1] = v0[y, x] + dv[y, x]
     for _ in range(num_linear):
         for y in prange(h):
-            for colour in range(2):
-                cf = red if colour == 0 else black
-                ui = u_red if colour == 0 else u_black
-                vi = v_red if colour == 0 else v_black
-                uo = u_black if colour == 0 else u_red
-                vo = v_black if colour == 0 else v_red
-                s = (y + colour) % 2
-                # edges to the right (all pixels but one in the last column)
-                for i in range(1, (w - s) // 2 + 1):
-                    a = uo[y + 1, i + s] - ui[y + 1, i]
-                    b = vo[y + 1, i + s] - vi[y + 1, i]
-                    cf[5, y + 1, i] = lam32 * _penalty_weight(a * a, al, eps2, ex)
-                    cf[6, y + 1, i] = lam32 * _penalty_weight(b * b, al, eps2, ex)
-                if y < h - 1:  # edges below
-                    for i in range(1, (w - s + 1) // 2 + 1):
-                        a = uo[y + 2, i] - ui[y + 1, i]
-                        b = vo[y + 2, i] - vi[y + 1, i]
-                        cf[7, y + 1, i] = lam32 * _penalty_weight(a * a, al, eps2, ex)
-                        cf[8, y + 1, i] = lam32 * _penalty_weight(b * b, al, eps2, ex)
+            for x in range(w):
+                uc = uu[y + 1, x + 1]
+                vc = vv[y + 1, x + 1]
+                if x < w - 1:
+                    a = uu[y + 1, x + 2] - uc
+                    b = vv[y + 1, x + 2] - vc
+                    eu[y + 1, x + 1] = lam32 * _penalty_weight(a * a, al, eps2, ex)
+                    ev[y + 1, x + 1] = lam32 * _penalty_weight(b * b, al, eps2, ex)
+                if y < h - 1:
+                    a = uu[y + 2, x + 1] - uc
+                    b = vv[y + 2, x + 1] - vc
+                    su_[y + 1, x + 1] = lam32 * _penalty_weight(a * a, al, eps2, ex)
+                    sv_[y + 1, x + 1] = lam32 * _penalty_weight(b * b, al, eps2, ex)
         for y in prange(h):
-            for colour in range(2):
-                cf = red if colour == 0 else black
-                eo = black if colour == 0 else red
-                ui = u_red if colour == 0 else u_black
-                vi = v_red if colour == 0 else v_black
-                s = (y + colour) % 2
-                for i in range(1, (w - s + 1) // 2 + 1):
-                    x = s + 2 * i - 2
-                    uc = ui[y + 1, i]
-                    vc = vi[y + 1, i]
-                    gx = ix[y, x]
-                    gy = iy[y, x]
-                    itp = it[y, x] - gx * u0[y, x] - gy * v0[y, x]
-                    r = itp + gx * uc + gy * vc
-                    wdp = _penalty_weight(r * r, al, eps2, ex)
-                    # edges left / above belong to the neighbours (the other colour)
-                    su = eo[5, y + 1, i + s - 1] + cf[5, y + 1, i] + eo[7, y, i] + cf[7, y + 1, i]
-                    sv = eo[6, y + 1, i + s - 1] + cf[6, y + 1, i] + eo[8, y, i] + cf[8, y + 1, i]
-                    a11 = wdp * gx * gx + su
-                    a12 = wdp * gx * gy
-                    a22 = wdp * gy * gy + sv
-                    c1 = -wdp * gx * itp
-                    c2 = -wdp * gy * itp
-                    if matched and mw[y, x] > 0:
-                        eu_ = uc - mu[y, x]
-                        ev_ = vc - mv[y, x]
-                        wm = mw[y, x] / np.sqrt(eu_ * eu_ + ev_ * ev_ + meps2)
-                        a11 += wm
-                        a22 += wm
-                        c1 += wm * mu[y, x]
-                        c2 += wm * mv[y, x]
-                    det = a11 * a22 - a12 * a12
-                    if det > 1e-20:
-                        inv = np.float32(1.0) / det
-                    else:
-                        inv = np.float32(0.0)
-                    cf[0, y + 1, i] = c1
-                    cf[1, y + 1, i] = c2
-                    cf[2, y + 1, i] = a22 * inv
-                    cf[3, y + 1, i] = -a12 * inv
-                    cf[4, y + 1, i] = a11 * inv
+            for x in range(w):
+                gx = ix[y, x]
+                gy = iy[y, x]
+                itp = it[y, x] - gx * u0[y, x] - gy * v0[y, x]
+                r = itp + gx * uu[y + 1, x + 1] + gy * vv[y + 1, x + 1]
+                wdp = _penalty_weight(r * r, al, eps2, ex)
+                su = eu[y + 1, x] + eu[y + 1, x + 1] + su_[y, x + 1] + su_[y + 1, x + 1]
+                sv = ev[y + 1, x] + ev[y + 1, x + 1] + sv_[y, x + 1] + sv_[y + 1, x + 1]
+                a11 = wdp * gx * gx + su
+                a12 = wdp * gx * gy
+                a22 = wdp * gy * gy + sv
+                c1[y, x] = -wdp * gx * itp
+                c2[y, x] = -wdp * gy * itp
+                if matched and mw[y, x] > 0:
+                    eu_ = uu[y + 1, x + 1] - mu[y, x]
+                    ev_ = vv[y + 1, x + 1] - mv[y, x]
+                    wm = mw[y, x] / np.sqrt(eu_ * eu_ + ev_ * ev_ + meps2)
+                    a11 += wm
+                    a22 += wm
+                    c1[y, x] += wm * mu[y, x]
+                    c2[y, x] += wm * mv[y, x]
+                det = a11 * a22 - a12 * a12
+                if det > 1e-20:
+                    inv = np.float32(1.0) / det
+                else:
+                    inv = np.float32(0.0)
+                m11[y, x] = a22 * inv
+                m12[y, x] = -a12 * inv
+                m22[y, x] = a11 * inv
         for _ in range(num_sor):
             # a full red sweep ((x + y) even), then a full black sweep; the rows of one
             # colour are independent, so each sweep runs in parallel over rows
             for y in prange(h):
-                _sor_row(y, y % 2, w, red, black, u_black, v_black, u_red, v_red, om)
+                _sor_row(y, y % 2, w, c1, c2, m11, m12, m22, eu, ev, su_, sv_, uu, vv, om)
             for y in prange(h):
-                _sor_row(y, (y + 1) % 2, w, black, red, u_red, v_red, u_black, v_black, om)
-    _colour_copy(du, u_red, u_black, False)
-    _colour_copy(dv, v_red, v_black, False)
-    du -= u0
-    dv -= v0
+                _sor_row(y, (y + 1) % 2, w, c1, c2, m11, m12, m22, eu, ev, su_, sv_, uu, vv, om)
+    for y in range(h):
+        for x in range(w):
+            du[y, x] = uu[y + 1, x + 1] - u0[y, x]
+            dv[y, x] = vv[y + 1, x + 1] - v0[y, x]
 
 
 _BISECTIONS = 16
