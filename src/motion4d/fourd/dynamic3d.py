@@ -80,7 +80,6 @@ from motion4d.fourd.initialization import initial_points, sequence_points
 from motion4d.fourd.model import MODELS, Model4D
 from motion4d.fourd.projection import quat_to_rotmat
 from motion4d.fourd.quaternion_ops import quat_conjugate, quat_multiply, quat_nlerp, quat_unit
-from motion4d.fourd.raster import RenderOutput
 from motion4d.fourd.static import static_fit_config
 from motion4d.geometry.motion_fields import fit_rigid
 from motion4d.geometry.rotations import matrix_to_quat
@@ -374,13 +373,6 @@ class DynamicGaussians(Model4D):
             p["sh0"].detach(),
             p["shN"].detach(),
         )
-
-    def render(
-        self, camera: Camera, t: float = 0.0, *, background: Tensor | None = None
-    ) -> RenderOutput:
-        """Render `camera` at time `t` in [0, 1]."""
-        bg = self.background_tensor() if background is None else background
-        return self.gaussians_at(t).render(camera, background=bg)
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Shared parameters (gsplat layout) plus ``track_means`` / ``track_quats``."""

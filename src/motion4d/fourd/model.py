@@ -15,15 +15,15 @@ How a new model plugs in
      `motion4d.fourd.densify.DensifyStrategy` and
      `motion4d.fourd.initialization.initial_points`; report progress through
      ``callback(step, {"loss", "psnr", "num"})``);
-   * ``render(camera, t, *, background=None) -> RenderOutput``;
-   * ``gaussians_at(t) -> Gaussians`` (the 3D Gaussians at time t; `means_at`,
-     `trajectories` and the per-time PLY files derive from it unless overridden);
+   * ``gaussians_at(t) -> Gaussians`` (the 3D Gaussians at time t; `render`,
+     `means_at`, `trajectories` and the per-time PLY files derive from it unless
+     overridden);
    * ``to_arrays() -> dict`` and ``from_arrays(cls, arrays, meta) -> Model``
      (classmethod): the model's tensors as numpy arrays, Gaussian sets in gsplat's
      layout (`motion4d.fourd.Gaussians.arrays`, optionally prefixed).
 
-   `save` / `load` (atomic, type-tagged, NaN-checked), `means_at`, `trajectories`
-   and `check_time` come from the base class; ``self.meta`` (a JSON-able dict with at
+   `save` / `load` (atomic, type-tagged, NaN-checked), `render`, `means_at`,
+   `trajectories` and `check_time` come from the base class; ``self.meta`` (a JSON-able dict with at
    least ``background``, ``width``, ``height`` and ``times``) is saved with the model.
 2. Register it at the end of its module::
 
@@ -103,11 +103,16 @@ class Model4D(abc.ABC):
     ) -> Model4D:
         """Fit a model to a `motion4d.fourd.data.SceneData`."""
 
-    @abc.abstractmethod
     def render(
         self, camera: Camera, t: float = 0.0, *, background: Tensor | None = None
     ) -> RenderOutput:
-        """Render `camera` at time `t` in [0, 1] (the model's background by default)."""
+        """Render `camera` at time `t` in [0, 1] (the model's background by default).
+
+        The Gaussians of `gaussians_at` rasterized; a model with its own rendering path
+        (e.g. one that keeps gradients through the time slice) overrides it.
+        """
+        bg = self.background_tensor() if background is None else background
+        return self.gaussians_at(t).render(camera, background=bg)
 
     @abc.abstractmethod
     def gaussians_at(self, t: float) -> Gaussians:

@@ -60,8 +60,6 @@ from motion4d.fourd.quaternion_ops import (
     quat_nlerp,
     quat_unit,
 )
-from motion4d.fourd.raster import RenderOutput
-from motion4d.types import Camera
 
 __all__ = [
     "MotionScaffold",
@@ -551,13 +549,6 @@ class ScaffoldModel(Model4D):
             self._skin = _skin_nodes(self.attach, self.scaffold.edges, k)
         with torch.no_grad():
             return self._deform(self.gaussians.params, self.ref_index, t, self._skin).detach()
-
-    def render(
-        self, camera: Camera, t: float = 0.0, *, background: Tensor | None = None
-    ) -> RenderOutput:
-        """Render `camera` at time `t` in [0, 1]."""
-        bg = self.background_tensor() if background is None else background
-        return self.gaussians_at(t).render(camera, background=bg)
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Gaussians (gsplat layout), ``ref_index``, ``attach`` and the ``node_*`` arrays."""
