@@ -346,16 +346,16 @@ def select_nodes(trajectories: np.ndarray, seen: np.ndarray, num: int) -> np.nda
         return kept
 
     lo, hi = 0.0, float(dist.max())
-    best = greedy(hi)
-    if len(greedy(lo)) <= num:
-        return np.sort(np.asarray(greedy(lo), dtype=np.int64))
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        got = greedy(mid)
-        if len(got) <= num:
-            hi, best = mid, got
-        else:
-            lo = mid
+    best = greedy(lo)
+    if len(best) > num:
+        best = greedy(hi)
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            got = greedy(mid)
+            if len(got) <= num:
+                hi, best = mid, got
+            else:
+                lo = mid
     return np.sort(np.asarray(best, dtype=np.int64))
 
 
