@@ -66,6 +66,7 @@ from motion4d.fourd import (  # before torch: sets OMP_WAIT_POLICY
     ssim_metric,
     static_fit_config,
 )
+from motion4d.io.scene import scene_folders
 from motion4d.synth.dynamic_scene import make_dynamic_scene, write_dynamic_scene
 
 import torch  # isort: skip
@@ -235,18 +236,16 @@ def spheres(args):
 
 
 def mujoco(args):
-    root = Path(args.data) / "mujoco"
-    if not root.is_dir():
-        raise SystemExit(f"no MuJoCo scenes under {args.data}")
+    try:
+        scenes = scene_folders(Path(args.data) / "mujoco", args.scenes or None)
+    except FileNotFoundError as err:
+        raise SystemExit(str(err)) from None
     print(f"MuJoCo scenes at max {args.max_size} px, static baseline")
     print(
         "| scene | background | size | start | iters done | Gaussians | fit s | load "
         "| train PSNR dB | held-out PSNR dB | held-out SSIM |"
     )
     print("|---|---|---|---|---:|---:|---:|---|---:|---:|---:|")
-    scenes = sorted(p for p in root.iterdir() if (p / "transforms_train.json").is_file())
-    if args.scenes:
-        scenes = [p for p in scenes if p.name in args.scenes.split(",")]
     for d in scenes:
         for bg in args.backgrounds.split(","):
             bgc = None if bg == "dataset" else (0.0, 0.0, 0.0)

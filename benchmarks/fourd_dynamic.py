@@ -41,6 +41,7 @@ from motion4d.fourd.initialization import sequence_points
 from motion4d.fourd.metrics import psnr, ssim_metric
 from motion4d.fourd.model import MODELS
 from motion4d.geometry.motion_fields import Particles, trajectory_error
+from motion4d.io.scene import scene_folders
 from motion4d.synth.dynamic_scene import make_dynamic_scene
 
 import torch  # isort: skip
@@ -88,18 +89,17 @@ def _evaluate(model, sc) -> dict:
 
 def mujoco(args) -> None:
     """Every model of ``--models`` on the MuJoCo scenes, beside the static baseline."""
-    root = Path(args.data) / "mujoco"
-    if not root.is_dir():
-        raise SystemExit(f"no MuJoCo scenes under {args.data}")
+    names = None if args.scenes == parser_default_scenes else args.scenes
+    try:
+        scenes = scene_folders(Path(args.data) / "mujoco", names)
+    except FileNotFoundError as err:
+        raise SystemExit(str(err)) from None
     print(f"MuJoCo scenes at max {args.max_size} px, iters {args.iters}, seed {args.seed}")
     print(
         "\n| scene | size | start (s) | model | Gaussians | fit s | load "
         "| train PSNR dB | held-out PSNR dB | held-out SSIM |"
     )
     print("|---|---|---|---|---:|---:|---|---:|---:|---:|")
-    scenes = sorted(p for p in root.iterdir() if (p / "transforms_train.json").is_file())
-    if args.scenes != parser_default_scenes:
-        scenes = [p for p in scenes if p.name in args.scenes.split(",")]
     for d in scenes:
         train = load_scene(d, "train", max_size=args.max_size)
         test = load_scene(d, "test", max_size=args.max_size)

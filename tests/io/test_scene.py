@@ -4,7 +4,12 @@ import numpy as np
 import pytest
 
 from motion4d.geometry.camera import project
-from motion4d.io.scene import find_transforms, load_split_images, read_transforms
+from motion4d.io.scene import (
+    find_transforms,
+    load_split_images,
+    read_transforms,
+    scene_folders,
+)
 from motion4d.synth.dynamic_scene import make_dynamic_scene, write_dynamic_scene
 
 
@@ -131,3 +136,16 @@ def test_nerfstudio_intrinsics_without_time(tmp_path):
     np.testing.assert_allclose(split.frames[0].camera.K, [[10, 0, 4], [0, 11, 3], [0, 0, 1]])
     # OpenGL identity = camera looking down -z: OpenCV rotation diag(1, -1, -1)
     np.testing.assert_allclose(split.frames[0].camera.R, np.diag([1.0, -1.0, -1.0]))
+
+
+def test_scene_folders_lists_and_filters(tmp_path):
+    for name in ("b", "a", "c"):
+        (tmp_path / name).mkdir()
+        if name != "c":  # c is not a scene: no transforms_train.json
+            (tmp_path / name / "transforms_train.json").write_text("{}")
+    assert [p.name for p in scene_folders(tmp_path)] == ["a", "b"]
+    assert [p.name for p in scene_folders(tmp_path, "b,c")] == ["b"]
+    with pytest.raises(FileNotFoundError, match="no scenes c under"):
+        scene_folders(tmp_path, "c")
+    with pytest.raises(FileNotFoundError, match="no scene folder"):
+        scene_folders(tmp_path / "missing")

@@ -43,6 +43,7 @@ __all__ = [
     "read_scene_points",
     "read_transforms",
     "safe_path",
+    "scene_folders",
     "write_transforms",
 ]
 
@@ -121,6 +122,38 @@ def find_transforms(folder: str | os.PathLike[str], split: str = "train") -> Pat
         if (root / name).is_file():
             return root / name
     raise FileNotFoundError(f"no transforms_{split}.json or transforms.json in {str(root)!r}")
+
+
+def scene_folders(root: str | os.PathLike[str], names: str | None = None) -> list[Path]:
+    """The scene folders (those holding ``transforms_train.json``) directly under `root`.
+
+    Parameters
+    ----------
+    root : path-like
+        A folder of scenes, e.g. ``../shared/data/fourd/mujoco``.
+    names : str, optional
+        Comma-separated folder names to keep; all scenes when None or empty.
+
+    Returns
+    -------
+    list of Path
+        The scene folders, sorted by name.
+
+    Raises
+    ------
+    FileNotFoundError
+        If `root` is not a folder, or no scene (of `names`) is under it.
+    """
+    base = Path(root)
+    if not base.is_dir():
+        raise FileNotFoundError(f"no scene folder {str(base)!r}")
+    found = sorted(p for p in base.iterdir() if (p / "transforms_train.json").is_file())
+    if names:
+        keep = set(names.split(","))
+        found = [p for p in found if p.name in keep]
+    if not found:
+        raise FileNotFoundError(f"no scenes{' ' + names if names else ''} under {str(base)!r}")
+    return found
 
 
 def _number(value: object, what: str) -> float:
