@@ -86,3 +86,24 @@ def test_canvas_visibility_is_what_the_frames_show():
     assert not seen[0, :m, :].any() and not seen[0, :, -8:].any()
     assert not seen[0, m + 16 : m + 32, m + 25 : m + 30].any()  # under the rectangle throughout
     np.testing.assert_array_equal(seen[1], masks[1] > 0)
+
+
+def test_fit_never_raises_the_reconstruction_error():
+    # a segmentation that bleeds 3 px from the front layer onto the background (as motion
+    # layers of real video do): the flexible-sprite EM's likelihood rises while the error
+    # of its composed video rose with it; the fit must make that error fall step by step
+    from scipy.ndimage import binary_dilation
+
+    seq = make_layered_sequence(height=48, width=64, num_frames=6, rng=0)
+    labels = seq.masks.copy()
+    for t in range(len(labels)):
+        labels[t][binary_dilation(labels[t] == 1, iterations=3) & (labels[t] == 0)] = 1
+    model = fit_sprites(seq.frames, labels, seq.flows, num_iter=4)
+    assert np.all(np.diff(model.rmse) <= 0.0)
+    assert len(model.rmse) == 6  # the start, the EM's best iterate, four descent sweeps
+    assert model.rmse[-1] < 0.5 * model.rmse[0]
+    assert set(np.unique(model.masks)) <= {0.0, 1.0}
+    composed, _ = compose_sprites(
+        model.appearances, model.masks, model.transforms, model.order, model.margin, (48, 64)
+    )
+    assert np.sqrt(np.mean((composed - seq.frames) ** 2)) == pytest.approx(model.rmse[-1])

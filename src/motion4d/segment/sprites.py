@@ -1,4 +1,4 @@
-"""Layered sprites: appearance, soft mask and per-frame transform of each layer, fitted by EM.
+"""Layered sprites: appearance, mask and per-frame transform of each layer, fitted by EM.
 
 The generative model of flexible sprites (Jojic & Frey [1]_, after the layers of
 Wang & Adelson [2]_): layer l has an appearance s_l and an opacity mask m_l in
@@ -19,8 +19,22 @@ but that no frame gives to its layer takes the visibility-weighted mean, so an
 unobserved hole cannot win the E-step for ever), the masks (how often a layer is
 responsible where the layers in front of it let it show) and sigma. The depth
 order of the foreground layers is the one (over all orders, for up to four
-foreground layers) whose model reconstructs the video best. The reconstruction
-error of the composed video is reported after every iteration.
+foreground layers) whose model reconstructs the video best.
+
+The EM raises the mixture likelihood, not the squared error of the composed
+video (the mixture's mean, what a coder predicts with): on real video, whose
+motion layers bleed over their boundaries, that error rose with every EM
+iteration (realshort.mp4: RMSE 0.041, 0.043, 0.044) while the likelihood rose.
+`fit_sprites` therefore keeps the EM iterate whose composed video is closest
+(masks thresholded at 0.5: the masks of the model are binary, as a coder
+transmits them) and then minimises that error directly, by block-coordinate
+descent in the hard-occlusion limit of the model (sigma -> 0, the layers of [2]_
+with [3]_'s per-pixel ownership): each appearance, given the rest, by its
+least-squares value on the canvas, then each foreground mask, pixel by pixel,
+by whether showing the layer there lowers the error summed over the frames
+than showing what lies behind it; a step that would raise the error (bilinear
+warps make the canvas minimiser approximate) is not taken. The reported RMSE
+(`SpriteModel.rmse`) never rises.
 
 The transforms come from `layer_transforms`, which fits each layer's affine
 motion to the flow on its support in every frame and composes them.
@@ -30,6 +44,8 @@ References
 .. [1] N. Jojic, B. J. Frey, "Learning flexible sprites in video layers", CVPR 2001.
 .. [2] J. Y. A. Wang, E. H. Adelson, "Representing moving images with layers",
    IEEE Transactions on Image Processing 3(5), 1994.
+.. [3] M. Irani, P. Anandan, S. Hsu, "Mosaic based representations of video
+   sequences and their applications", ICCV 1995.
 """
 
 from __future__ import annotations
@@ -54,7 +70,7 @@ class SpriteModel:
     appearances : ndarray of shape (L, Hc, Wc, 3), float32
         Appearance of each layer on the canvas.
     masks : ndarray of shape (L, Hc, Wc), float32
-        Opacity of each layer in [0, 1] (layer ``order[0]`` is opaque).
+        Opacity of each layer, 0 or 1 (layer ``order[0]`` is opaque).
     transforms : ndarray of shape (L, T, 3, 3), float64
         Canvas to frame-t coordinates of each layer.
     order : tuple of int
@@ -62,12 +78,12 @@ class SpriteModel:
     margin : int
         Canvas margin: canvas point (cx, cy) is frame-0 point (cx - margin, cy - margin).
     sigma : float
-        Pixel noise standard deviation.
+        Pixel noise standard deviation (the final RMSE).
     rmse : list of float
-        Reconstruction RMSE of the composed video, initial model first, then after
-        each EM iteration.
+        Reconstruction RMSE of the composed video, non-increasing: the initial model
+        (masks thresholded at 0.5), the best EM iterate, then after each descent sweep.
     labels : ndarray of shape (T, H, W), int32
-        Most responsible layer of every pixel.
+        Visible layer of every pixel.
     """
 
     appearances: np.ndarray
@@ -173,36 +189,51 @@ def compose_sprites(
     return frames, vis
 
 
-def _compose(appearances, masks, transforms, order, margin, size, warped=None):
-    """`compose_sprites`, also returning the appearances warped to every frame (L, T, H, W, 3).
+def _compose(appearances, masks, transforms, order, margin, size):
+    """`compose_sprites`, also returning the appearances warped to every frame (L, T, H, W, 3)."""
+    warped = _warp_all(appearances, transforms, margin, size)
+    frames, vis = _blend(_alphas(masks, transforms, order[0], margin, size), warped, order)
+    return frames, vis, warped
 
-    `warped`, when given, holds those warps already (of the same appearances) and is
-    used instead of warping again.
-    """
+
+def _warp_all(appearances, transforms, margin, size):
+    """Appearances warped to every frame, (L, T, H, W, 3)."""
     num, nt = transforms.shape[:2]
-    h, w = size
-    frames = np.zeros((nt, h, w, 3), np.float32)
-    vis = np.zeros((num, nt, h, w), np.float32)
-    if warped is None:
-        warped = np.empty((num, nt, h, w, 3), np.float32)
-        for layer, t in np.ndindex(num, nt):
-            warped[layer, t] = _warp_to_frame(
-                appearances[layer], transforms[layer, t], margin, size
-            )
-    for t in range(nt):
-        remaining = np.ones((h, w), np.float32)
-        for layer in reversed(order):
+    out = np.empty((num, nt, *size, 3), np.float32)
+    for layer, t in np.ndindex(num, nt):
+        out[layer, t] = _warp_to_frame(appearances[layer], transforms[layer, t], margin, size)
+    return out
+
+
+def _alphas(masks, transforms, back, margin, size, out=None):
+    """Opacities warped to every frame, (L, T, H, W); layer `back` is opaque where it covers."""
+    num, nt = transforms.shape[:2]
+    if out is None:
+        out = np.empty((num, nt, *size), np.float32)
+    for layer in range(num):
+        for t in range(nt):
             a = _warp_to_frame(masks[layer], transforms[layer, t], margin, size)
-            if layer == order[0]:
+            if layer == back:
                 inside = _warp_to_frame(
                     np.ones(masks[layer].shape, np.float32), transforms[layer, t], margin, size
                 )
                 a = np.maximum(a, (inside > 0).astype(np.float32))
-            a = np.clip(a, 0.0, 1.0)
-            vis[layer, t] = a * remaining
-            remaining = remaining * (1.0 - a)
+            out[layer, t] = np.clip(a, 0.0, 1.0)
+    return out
+
+
+def _blend(alphas, warped, order):
+    """Composite front to back: frames (T, H, W, 3) and visibilities v_{l,t} (L, T, H, W)."""
+    num, nt, h, w = alphas.shape
+    frames = np.zeros((nt, h, w, 3), np.float32)
+    vis = np.zeros((num, nt, h, w), np.float32)
+    for t in range(nt):
+        remaining = np.ones((h, w), np.float32)
+        for layer in reversed(order):
+            vis[layer, t] = alphas[layer, t] * remaining
+            remaining = remaining * (1.0 - alphas[layer, t])
             frames[t] += vis[layer, t][..., None] * warped[layer, t]
-    return frames, vis, warped
+    return frames, vis
 
 
 def canvas_visibility(
@@ -244,10 +275,6 @@ def canvas_visibility(
     return out
 
 
-def _rmse(frames: np.ndarray, video: np.ndarray) -> float:
-    return float(np.sqrt(np.mean((frames - video) ** 2)))
-
-
 def _inside(transforms, margin, size, csize) -> np.ndarray:
     """Canvas pixels whose transformed position lies inside frame t, (L, T, Hc, Wc) bool."""
     ones = np.ones(size, np.float32)
@@ -264,9 +291,18 @@ def _sq_dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return d[..., 0] + d[..., 1] + d[..., 2]
 
 
-def _em(video, app, masks, transforms, order, margin, num_iter, sigma, inside):
-    """EM iterations with fixed transforms; returns the updated model and the RMSE history.
+def _sse(frames: np.ndarray, video: np.ndarray) -> float:
+    return float(np.sum((frames.astype(np.float64) - video) ** 2))
 
+
+def _em(video, app, masks, transforms, order, margin, num_iter, sigma, inside):
+    """EM iterations of the flexible-sprite mixture [1]_, transforms fixed.
+
+    Each iteration raises the mixture likelihood ``sum log sum_l v_l N(I; s_l, sigma^2)``;
+    the squared error of the composed video (the mixture's mean, what a coder
+    predicts with) need not fall with it. Returns the RMSE of the start's composed
+    video (masks thresholded at 0.5), then that RMSE, the appearances and the
+    thresholded masks of the iterate (the start included) that has the smallest.
     `inside` is `_inside` of the transforms. The appearances warped to the frames
     serve the composition, the E-step and the noise estimate of one model, so they
     are warped once per M-step.
@@ -274,14 +310,19 @@ def _em(video, app, masks, transforms, order, margin, num_iter, sigma, inside):
     nt, h, w = video.shape[:3]
     num = len(app)
     csize = masks.shape[1:]
-    history = []
-    resp = None
-    warped = None
+    best = None
+    warped = _warp_all(app, transforms, margin, (h, w))
     for it in range(num_iter + 1):
-        composed, vis, warped = _compose(app, masks, transforms, order, margin, (h, w), warped)
-        history.append(_rmse(composed, video))
+        hard = (masks >= 0.5).astype(np.float32)
+        composed, _ = _blend(_alphas(hard, transforms, order[0], margin, (h, w)), warped, order)
+        rmse = float(np.sqrt(_sse(composed, video) / video.size))
+        if it == 0:
+            start = rmse
+        if best is None or rmse < best[0]:
+            best = (rmse, app.copy(), hard)
         if it == num_iter:
             break
+        composed, vis = _blend(_alphas(masks, transforms, order[0], margin, (h, w)), warped, order)
         # E-step: responsibilities r_l ~ v_l N(I; s_l, sigma^2)
         logr = np.empty((num, nt, h, w), np.float64)
         for layer in range(num):
@@ -335,12 +376,89 @@ def _em(video, app, masks, transforms, order, margin, num_iter, sigma, inside):
                 warped[layer, t] = _warp_to_frame(app[layer], transforms[layer, t], margin, (h, w))
                 err += float(np.sum(resp[layer, t] * _sq_dist(video[t], warped[layer, t])))
         sigma = float(np.sqrt(max(err / (nt * h * w * 3), 1e-8)))
-    labels = (
-        np.argmax(resp, axis=0).astype(np.int32)
-        if resp is not None
-        else np.argmax(vis, axis=0).astype(np.int32)
-    )
-    return app, masks, sigma, history, labels
+    return start, *best
+
+
+def _descend(video, app, masks, transforms, order, margin, num_iter, inside):
+    """Block-coordinate descent on the composed video's squared error, transforms fixed.
+
+    One iteration updates every appearance, then every foreground mask, one layer
+    at a time (Gauss-Seidel), each by the minimiser of the squared error of the
+    composed video with the rest of the model held fixed (pixel by pixel on the
+    canvas, the warps treated as one-to-one); a step whose composed error is larger
+    (bilinear warps make the canvas minimiser approximate) is not taken, so the
+    error never rises. Returns the appearances, masks, the RMSE history (the start,
+    then after each iteration) and the visible layer of every pixel.
+    """
+    nt, h, w = video.shape[:3]
+    size = (h, w)
+    csize = masks.shape[1:]
+    alphas = _alphas(masks, transforms, order[0], margin, size)
+    warped = _warp_all(app, transforms, margin, size)
+    frames, vis = _blend(alphas, warped, order)
+    err = _sse(frames, video)
+    history = [float(np.sqrt(err / video.size))]
+    for _ in range(num_iter):
+        for layer in order:
+            # appearance: s_l = sum_t v (I - F + v s_l) / sum_t v^2, mapped to the canvas
+            num_app = np.zeros((*csize, 3), np.float64)
+            den = np.zeros(csize, np.float64)
+            for t in range(nt):
+                v = vis[layer, t]
+                target = v[..., None] * (video[t] - frames[t] + v[..., None] * warped[layer, t])
+                keep = inside[layer, t]
+                num_app += (
+                    _warp_to_canvas(target, transforms[layer, t], margin, csize) * keep[..., None]
+                )
+                den += _warp_to_canvas(v * v, transforms[layer, t], margin, csize) * keep
+            ok = den > 1e-3
+            if not ok.any():
+                continue
+            cand = app[layer].copy()
+            cand[ok] = (num_app[ok] / den[ok][:, None]).astype(np.float32)
+            new_warped = _warp_all(cand[None], transforms[layer : layer + 1], margin, size)[0]
+            new_frames = frames + vis[layer][..., None] * (new_warped - warped[layer])
+            new_err = _sse(new_frames, video)
+            if new_err <= err:
+                app[layer], warped[layer], frames, err = cand, new_warped, new_frames, new_err
+        # masks, back to front: on where sum_t |I - F - f s_l|^2 < sum_t |I - F - f B|^2
+        # (F: the layers in front composed, f: how much they let through, B: the layers
+        # behind composed); F and f do not change while the layers behind are updated
+        fronts, frees = {}, {}
+        front_img = np.zeros_like(frames)
+        free = np.ones(alphas.shape[1:], np.float32)
+        for layer in order[:0:-1]:
+            fronts[layer], frees[layer] = front_img.copy(), free.copy()
+            front_img += vis[layer][..., None] * warped[layer]
+            free *= 1.0 - alphas[layer]
+        below = alphas[order[0]][..., None] * warped[order[0]]
+        for layer in order[1:]:
+            rest = video - fronts[layer]
+            f = frees[layer][..., None]
+            gain = np.zeros(csize, np.float64)
+            free_c = np.zeros(csize, np.float64)
+            for t in range(nt):
+                e_on = _sq_dist(rest[t], f[t] * warped[layer, t])
+                e_off = _sq_dist(rest[t], f[t] * below[t])
+                keep = inside[layer, t]
+                gain += _warp_to_canvas(e_off - e_on, transforms[layer, t], margin, csize) * keep
+                free_c += (
+                    _warp_to_canvas(frees[layer][t], transforms[layer, t], margin, csize) * keep
+                )
+            decided = free_c > 1e-3
+            cand = masks[layer].copy()
+            cand[decided] = (gain[decided] > 0).astype(np.float32)
+            new_alpha = _alphas(cand[None], transforms[layer : layer + 1], None, margin, size)[0]
+            a = new_alpha[..., None]
+            new_err = _sse(fronts[layer] + f * (a * warped[layer] + (1.0 - a) * below), video)
+            if new_err <= err:
+                masks[layer], alphas[layer], err = cand, new_alpha, new_err
+            a = alphas[layer][..., None]
+            below = a * warped[layer] + (1.0 - a) * below
+        frames, vis = _blend(alphas, warped, order)
+        err = _sse(frames, video)
+        history.append(float(np.sqrt(err / video.size)))
+    return app, masks, history, np.argmax(vis, axis=0).astype(np.int32)
 
 
 def fit_sprites(
@@ -364,18 +482,18 @@ def fit_sprites(
     flows : ndarray of shape (T-1, H, W, 2)
         Flow between consecutive frames (for `layer_transforms`).
     num_iter : int, default 5
-        EM iterations.
+        EM iterations, then as many descent sweeps.
     margin : int, default 16
         Canvas margin around frame 0 (pixels), for content that moves in.
     sigma : float, default 0.05
-        Initial pixel noise standard deviation.
+        Initial pixel noise standard deviation of the EM.
     transforms : ndarray of shape (L, T, 3, 3), optional
         Known layer transforms (frame 0 to frame t); estimated by default.
 
     Returns
     -------
     SpriteModel
-        ``rmse[-1] <= rmse[0]`` in practice: EM does not make the fit worse.
+        ``rmse`` never rises: the fit is never worse than its initialisation.
     """
     video = np.stack([check_image(f, "frames") for f in np.asarray(frames)])
     if video.ndim == 3:
@@ -422,10 +540,12 @@ def fit_sprites(
     best = None
     for order in orders:
         cand = _em(video, app.copy(), masks.copy(), tr, order, margin, 1, sigma, inside)
-        if best is None or cand[3][-1] < best[0]:
-            best = (cand[3][-1], order)
+        if best is None or cand[1] < best[0]:
+            best = (cand[1], order)
     order = best[1]
-    app, masks, sigma, history, labels_out = _em(
-        video, app, masks, tr, order, margin, int(num_iter), sigma, inside
+    start, _, app, masks = _em(video, app, masks, tr, order, margin, int(num_iter), sigma, inside)
+    app, masks, history, labels_out = _descend(
+        video, app, masks, tr, order, margin, int(num_iter), inside
     )
-    return SpriteModel(app, masks, tr, order, margin, sigma, history, labels_out)
+    history = [start, *history]
+    return SpriteModel(app, masks, tr, order, margin, history[-1], history, labels_out)
