@@ -27,13 +27,16 @@ motion layers bleed over their boundaries, that error rose with every EM
 iteration (realshort.mp4: RMSE 0.041, 0.043, 0.044) while the likelihood rose.
 `fit_sprites` therefore keeps the EM iterate whose composed video is closest
 (masks thresholded at 0.5: the masks of the model are binary, as a coder
-transmits them) and then minimises that error directly, by block-coordinate
-descent in the hard-occlusion limit of the model (sigma -> 0, the layers of [2]_
-with [3]_'s per-pixel ownership): each appearance, given the rest, by its
-least-squares value on the canvas, then each foreground mask, pixel by pixel,
-by whether showing the layer there lowers the error summed over the frames
-than showing what lies behind it; a step that would raise the error (bilinear
-warps make the canvas minimiser approximate) is not taken. The reported RMSE
+transmits them) and then lowers that error directly, by block-coordinate descent
+over the appearances in the hard-occlusion limit of the model (sigma -> 0, the
+layers of [2]_): each layer's appearance, the others held fixed, takes its
+least-squares value on the canvas, a weighted mosaic of the frames aligned by
+its transforms [3]_; a step that would raise the error (bilinear warps make the
+canvas minimiser approximate) is not taken. The masks are not re-estimated by
+that descent: a mask chosen for the error alone grows where a layer explains a
+few pixels slightly better, and every canvas pixel it shows is texture that a
+coder must transmit (on realshort.mp4 such a step cut the RMSE further but
+grew the coded textures by a third). The reported RMSE
 (`SpriteModel.rmse`) never rises.
 
 The transforms come from `layer_transforms`, which fits each layer's affine
@@ -205,11 +208,10 @@ def _warp_all(appearances, transforms, margin, size):
     return out
 
 
-def _alphas(masks, transforms, back, margin, size, out=None):
+def _alphas(masks, transforms, back, margin, size):
     """Opacities warped to every frame, (L, T, H, W); layer `back` is opaque where it covers."""
     num, nt = transforms.shape[:2]
-    if out is None:
-        out = np.empty((num, nt, *size), np.float32)
+    out = np.empty((num, nt, *size), np.float32)
     for layer in range(num):
         for t in range(nt):
             a = _warp_to_frame(masks[layer], transforms[layer, t], margin, size)
@@ -380,22 +382,21 @@ def _em(video, app, masks, transforms, order, margin, num_iter, sigma, inside):
 
 
 def _descend(video, app, masks, transforms, order, margin, num_iter, inside):
-    """Block-coordinate descent on the composed video's squared error, transforms fixed.
+    """Block-coordinate descent of the composed video's squared error over the appearances.
 
-    One iteration updates every appearance, then every foreground mask, one layer
-    at a time (Gauss-Seidel), each by the minimiser of the squared error of the
-    composed video with the rest of the model held fixed (pixel by pixel on the
-    canvas, the warps treated as one-to-one); a step whose composed error is larger
-    (bilinear warps make the canvas minimiser approximate) is not taken, so the
-    error never rises. Returns the appearances, masks, the RMSE history (the start,
-    then after each iteration) and the visible layer of every pixel.
+    Masks and transforms fixed. One iteration updates every appearance, one layer at
+    a time (Gauss-Seidel), by the minimiser of the squared error of the composed video
+    with the other layers held fixed (least squares pixel by pixel on the canvas, the
+    warps treated as one-to-one); a step whose composed error is larger (bilinear
+    warps make the canvas minimiser approximate) is not taken, so the error never
+    rises. Returns the appearances, the RMSE history (the start, then after each
+    iteration) and the visible layer of every pixel.
     """
     nt, h, w = video.shape[:3]
     size = (h, w)
     csize = masks.shape[1:]
-    alphas = _alphas(masks, transforms, order[0], margin, size)
     warped = _warp_all(app, transforms, margin, size)
-    frames, vis = _blend(alphas, warped, order)
+    frames, vis = _blend(_alphas(masks, transforms, order[0], margin, size), warped, order)
     err = _sse(frames, video)
     history = [float(np.sqrt(err / video.size))]
     for _ in range(num_iter):
@@ -421,44 +422,8 @@ def _descend(video, app, masks, transforms, order, margin, num_iter, inside):
             new_err = _sse(new_frames, video)
             if new_err <= err:
                 app[layer], warped[layer], frames, err = cand, new_warped, new_frames, new_err
-        # masks, back to front: on where sum_t |I - F - f s_l|^2 < sum_t |I - F - f B|^2
-        # (F: the layers in front composed, f: how much they let through, B: the layers
-        # behind composed); F and f do not change while the layers behind are updated
-        fronts, frees = {}, {}
-        front_img = np.zeros_like(frames)
-        free = np.ones(alphas.shape[1:], np.float32)
-        for layer in order[:0:-1]:
-            fronts[layer], frees[layer] = front_img.copy(), free.copy()
-            front_img += vis[layer][..., None] * warped[layer]
-            free *= 1.0 - alphas[layer]
-        below = alphas[order[0]][..., None] * warped[order[0]]
-        for layer in order[1:]:
-            rest = video - fronts[layer]
-            f = frees[layer][..., None]
-            gain = np.zeros(csize, np.float64)
-            free_c = np.zeros(csize, np.float64)
-            for t in range(nt):
-                e_on = _sq_dist(rest[t], f[t] * warped[layer, t])
-                e_off = _sq_dist(rest[t], f[t] * below[t])
-                keep = inside[layer, t]
-                gain += _warp_to_canvas(e_off - e_on, transforms[layer, t], margin, csize) * keep
-                free_c += (
-                    _warp_to_canvas(frees[layer][t], transforms[layer, t], margin, csize) * keep
-                )
-            decided = free_c > 1e-3
-            cand = masks[layer].copy()
-            cand[decided] = (gain[decided] > 0).astype(np.float32)
-            new_alpha = _alphas(cand[None], transforms[layer : layer + 1], None, margin, size)[0]
-            a = new_alpha[..., None]
-            new_err = _sse(fronts[layer] + f * (a * warped[layer] + (1.0 - a) * below), video)
-            if new_err <= err:
-                masks[layer], alphas[layer], err = cand, new_alpha, new_err
-            a = alphas[layer][..., None]
-            below = a * warped[layer] + (1.0 - a) * below
-        frames, vis = _blend(alphas, warped, order)
-        err = _sse(frames, video)
         history.append(float(np.sqrt(err / video.size)))
-    return app, masks, history, np.argmax(vis, axis=0).astype(np.int32)
+    return app, history, np.argmax(vis, axis=0).astype(np.int32)
 
 
 def fit_sprites(
@@ -544,8 +509,6 @@ def fit_sprites(
             best = (cand[1], order)
     order = best[1]
     start, _, app, masks = _em(video, app, masks, tr, order, margin, int(num_iter), sigma, inside)
-    app, masks, history, labels_out = _descend(
-        video, app, masks, tr, order, margin, int(num_iter), inside
-    )
+    app, history, labels_out = _descend(video, app, masks, tr, order, margin, int(num_iter), inside)
     history = [start, *history]
     return SpriteModel(app, masks, tr, order, margin, history[-1], history, labels_out)
