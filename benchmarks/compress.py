@@ -16,7 +16,7 @@ previous frame, the endpoint difference (pixels) between x264's vector and
 
 Usage::
 
-    python benchmarks/compress.py [--data DIR] [--frames N] [--quant-step Q]
+    python benchmarks/compress.py [--data DIR] [--frames N] [--quant-step Q] [--seeds 0,1]
 """
 
 from __future__ import annotations
@@ -184,6 +184,13 @@ def main() -> None:
         help="flow behind the sprite layers (default: the codec's own, as the CLI uses)",
     )
     ap.add_argument("--clips", default="realshort.mp4,cup.mp4,vtest_first250.avi,bikes.mp4")
+    ap.add_argument("--seeds", default="0,1", help="make_layered_sequence seeds")
+    ap.add_argument(
+        "--modes",
+        default=None,
+        help="semicolon-separated rows of the synthetic clips (default: every prediction and "
+        "the sprite variants)",
+    )
     args = ap.parse_args()
     print(
         f"# Motion-compensated compression (quant step {args.quant_step}, x264 preset "
@@ -197,12 +204,14 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     mv_rows, parts = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for seed in (0, 1):
+        for seed in map(int, filter(None, args.seeds.split(","))):
             seq = make_layered_sequence(height=96, width=128, num_frames=args.frames, rng=seed)
             frames = [(f * 255 + 0.5).astype(np.uint8) for f in seq.frames]
             modes = ["none", "difference", "blocks", "sprites", "sprites, texture step q"]
             if args.frames > 16:
                 modes.append("sprites, one group")
+            if args.modes:
+                modes = [m.strip() for m in args.modes.split(";")]
             for row in run_clip(
                 f"synthetic layers (seed {seed})", frames, modes, args, args.preset, tmp, parts
             ):
