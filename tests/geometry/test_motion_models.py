@@ -88,6 +88,21 @@ def test_numba_residuals_match_reference(model_class):
     assert np.isinf(HomographyModel(h).apply([[1.0, 0.0]])).all()
 
 
+def test_read_only_hypotheses_reuse_the_compiled_residual_kernel():
+    # a read-only array is another numba type: without the copy the kernel compiles twice
+    from motion4d.geometry._kernels import transfer_err
+
+    truth, src, dst = correspondences(HomographyModel, seed=4, noise=2.0)
+    mats = np.stack([truth.matrix, np.eye(3)])
+    frozen = mats.copy()
+    frozen.flags.writeable = False
+    np.testing.assert_array_equal(
+        HomographyModel.residuals_batch(frozen, src, dst),
+        HomographyModel.residuals_batch(mats, src, dst),
+    )
+    assert all(sig[0].mutable for sig in transfer_err.signatures)
+
+
 @pytest.mark.parametrize("cls", [AffineModel, HomographyModel])
 def test_collinear_points_fail(cls):
     t = np.linspace(0, 100, 10)

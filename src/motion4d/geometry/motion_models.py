@@ -372,6 +372,8 @@ class MotionModel:
         from motion4d.geometry._kernels import transfer_err
 
         m = np.ascontiguousarray(matrices, dtype=np.float64)
+        if not m.flags.writeable:  # numba compiles read-only arrays as another signature
+            m = m.copy()
         r = transfer_err(m.reshape(-1, 3, 3), np.ascontiguousarray(src), np.ascontiguousarray(dst))
         return r.reshape(*m.shape[:-2], len(src))
 
