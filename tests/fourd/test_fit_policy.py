@@ -115,7 +115,7 @@ def test_large_prune_measures_far_gaussians_against_their_depth():
     out = g.render(cam)
     out.projected.means2d.retain_grad()
     out.color.sum().backward()
-    s.step_post_backward(p, opt, state, out, 50, 10.0)  # statistics only
+    assert s.step_post_backward(p, opt, state, out, 50, 10.0) is False  # statistics only
     np.testing.assert_allclose(state["depth"].numpy(), [3.0, 40.0], rtol=1e-5)
     # near: 2 > 0.1 * max(10, 3); far: 2 < 0.1 * 40 (its angular size is small)
     assert s.prune_mask(p, state, 10.0, 300).tolist() == [True, False]

@@ -159,11 +159,10 @@ def test_gaussians_blend_the_attached_node_and_its_curve_neighbours(tmp_path):
         ScaffoldModel(g, np.zeros(12, dtype=int), sc, meta, np.full(12, 12))
 
 
-def test_fit_moves_the_moving_cluster_and_not_the_static_one(moving_views):
+def _two_clusters(moving_views, shift):
+    """A cluster translating by `shift` over times 0, 0.5, 1 beside a still one, 4 views."""
     from motion4d.fourd.gaussians import Gaussians
-    from motion4d.fourd.scaffold import ScaffoldModel
 
-    shift = np.array([0.3, 0.0, 0.0])
     rng = np.random.default_rng(0)
     moving = rng.uniform(-0.2, 0.2, (50, 3)) + np.array([0.25, 0.0, 0.15])
     still = rng.uniform(-0.2, 0.2, (50, 3)) + np.array([-0.35, 0.0, -0.15])
@@ -181,7 +180,14 @@ def test_fit_moves_the_moving_cluster_and_not_the_static_one(moving_views):
         off[:50] = torch.tensor(t * shift, dtype=torch.float32)
         return off
 
-    scene = SceneData(**moving_views(g, cams, (0.0, 0.5, 1.0), offset))
+    return SceneData(**moving_views(g, cams, (0.0, 0.5, 1.0), offset)), moving, still
+
+
+def test_fit_moves_the_moving_cluster_and_not_the_static_one(moving_views):
+    from motion4d.fourd.scaffold import ScaffoldModel
+
+    shift = np.array([0.3, 0.0, 0.0])
+    scene, moving, still = _two_clusters(moving_views, shift)
     model = ScaffoldModel.fit(scene, iters=60, init="depth", seed=0, num_init=400)
     m0, m1 = model.means_at(0.0), model.means_at(1.0)
     near_moving = np.linalg.norm(m0[:, None] - moving[None], axis=-1).min(1) < 0.1
@@ -192,3 +198,46 @@ def test_fit_moves_the_moving_cluster_and_not_the_static_one(moving_views):
     )
     # the static cluster's Gaussians blend static nodes only, which start still
     assert np.abs(np.median(m1[near_still] - m0[near_still], axis=0)).max() < 0.02
+
+
+def test_fit_reattaches_after_a_densification_that_keeps_the_count(moving_views, monkeypatch):
+    # review of issue 13: the attachment was rebuilt only when the Gaussian count
+    # changed, so a step that prunes k and clones k left it on the old rows
+    from motion4d.fourd import densify_ops, scaffold
+    from motion4d.fourd.densify import DensifyStrategy
+
+    calls, final = [], {}
+    real_attach = scaffold._attach
+
+    def spy(*args):
+        calls.append(args)
+        return real_attach(*args)
+
+    class PruneKCloneK(DensifyStrategy):
+        def step_post_backward(self, params, optimizer, state, out, step, scene_extent):
+            if step != 3:  # the last of 4 steps
+                return False
+            ref = params["ref_time"]
+            first = torch.nonzero(ref == 0)[:, 0]
+            k = len(first) // 2
+            drop = torch.zeros(len(ref), dtype=torch.bool)
+            drop[first[:k]] = True  # half of the first time's Gaussians
+            densify_ops.prune(params, optimizer, ~drop)
+            clone = torch.zeros(int((~drop).sum()), dtype=torch.bool)
+            clone[-k:] = True  # as many copies of the last time's
+            densify_ops.grow(params, optimizer, clone, torch.zeros_like(clone))
+            final.update({k: v.detach().clone() for k, v in params.items()}, before=len(ref))
+            return True
+
+    monkeypatch.setattr(scaffold, "_attach", spy)
+    monkeypatch.setattr(scaffold, "DensifyStrategy", PruneKCloneK)
+    scene, _, _ = _two_clusters(moving_views, np.array([0.3, 0.0, 0.0]))
+    model = scaffold.ScaffoldModel.fit(scene, iters=4, init="depth", seed=0, num_init=400)
+    assert final["before"] == len(final["means"])  # same count, other rows
+    np.testing.assert_array_equal(model.gaussians.params["means"], final["means"])
+    ref = final["ref_time"].numpy().astype(np.int64)
+    np.testing.assert_array_equal(model.ref_index, ref)
+    # a fresh attachment of the final rows (the swap was the last step: nodes as fitted)
+    group = final["group"].numpy().astype(np.int64)
+    fresh = real_attach(model.scaffold.trans, ref, final["means"], calls[0][3], group)
+    np.testing.assert_array_equal(model.attach, fresh)

@@ -200,7 +200,7 @@ class DensifyStrategy:
         out: RenderOutput | Sequence[RenderOutput],
         step: int,
         scene_extent: float,
-    ) -> None:
+    ) -> bool:
         """After ``optimizer.step()``: accumulate statistics and, on schedule, act.
 
         Parameters
@@ -215,8 +215,16 @@ class DensifyStrategy:
             grad); several when the step's loss is the mean over several views.
         step : int
         scene_extent : float
+
+        Returns
+        -------
+        bool
+            True when this step pruned or grew the set: rows may have been removed,
+            replaced or reordered even where the count is unchanged, so anything
+            indexed by Gaussian (a model's attachment, neighbour lists) is stale.
         """
         renders = step_renders(out)
+        changed = False
         for o in renders:
             if step >= self.stop or o.projected.means2d.grad is None:
                 continue
@@ -243,5 +251,7 @@ class DensifyStrategy:
             )
             fresh = self.initialize_state(params["means"].shape[0])
             state.update(fresh)
+            changed = bool(drop.any() or clone.any() or split.any())
         if self.resets_at(step):
             densify_ops.reset_opacity(params, optimizer, 0.01)
+        return changed

@@ -172,6 +172,7 @@ def run_fit(
     extent: float,
     extra_loss: Callable[[int], Tensor | None] | None = None,
     callback: Progress | None = None,
+    on_densify: Callable[[int], None] | None = None,
 ) -> list[float]:
     """The optimisation loop shared by the Gaussian models.
 
@@ -195,6 +196,12 @@ def run_fit(
         ``extra_loss(step)`` added to the photometric loss (regularisers).
     callback : callable, optional
         ``callback(step, {"loss", "psnr", "num"})`` after every step.
+    on_densify : callable, optional
+        ``on_densify(step)`` right after a step whose density control changed the set of
+        Gaussians (`DensifyStrategy.step_post_backward` returned True), before the next
+        render: rows may be replaced or reordered at an unchanged count, so a model that
+        keeps per-Gaussian indices (an attachment to nodes, neighbour lists) rebuilds
+        them here rather than by watching the count.
 
     Returns
     -------
@@ -231,8 +238,9 @@ def run_fit(
         opt.step()
         for pg in means_groups:
             pg["lr"] *= decay
-        if strategy:
-            strategy.step_post_backward(params, opt, state, renders, step, extent)
+        if strategy and strategy.step_post_backward(params, opt, state, renders, step, extent):
+            if on_densify is not None:
+                on_densify(step)
         losses.append(float(loss.detach()))
         if callback is not None:
             mse = float(torch.mean((out.color.detach().clamp(0, 1) - target) ** 2))

@@ -131,8 +131,12 @@ class SpaceTimeDensify(DensifyStrategy):
         return want & ~big, want & big
 
     def step_post_backward(self, params, optimizer, state, out, step, scene_extent):
-        """Accumulate statistics; on schedule prune, clone and split in space-time."""
+        """Accumulate statistics; on schedule prune, clone and split in space-time.
+
+        Returns True when the set changed (as `DensifyStrategy.step_post_backward`).
+        """
         renders = step_renders(out)
+        changed = False
         for o in renders:
             if step < self.stop and o.projected.means2d.grad is not None:
                 self.accumulate_gradients(state, o, len(renders))
@@ -153,8 +157,10 @@ class SpaceTimeDensify(DensifyStrategy):
                 extra_means="times" if "times" in params else None,
             )
             state.update(self.initialize_state(params["means"].shape[0]))
+            changed = bool((~keep).any() or clone.any() or split.any())
         if self.resets_at(step):
             densify_ops.reset_opacity(params, optimizer, 0.01)
+        return changed
 
 
 def _rotations_4d(params: dict[str, Tensor], idx: Tensor) -> Tensor:
@@ -410,7 +416,14 @@ class Gauss4D(Model4D):
             {"params": [p["sh0"]], "lr": cfg.lr_sh0, "name": "sh0"},
             {"params": [p["shN"]], "lr": cfg.lr_sh0 / 20, "name": "shN"},
         ]
-        knn = {"n": -1, "index": None}
+        knn: dict[str, Tensor] = {}
+
+        def find_neighbours(step: int = -1) -> None:
+            """Space-time neighbours: at the start and after each densification."""
+            m4 = torch.cat([p["means"], p["times"]], dim=1).detach()
+            knn["index"] = _space_time_neighbours(m4, extent, neighbours)
+
+        find_neighbours()
 
         def render_view(i: int):
             view = dict(p, means=torch.cat([p["means"], p["times"]], dim=1))
@@ -418,11 +431,6 @@ class Gauss4D(Model4D):
             return out, targets[i]
 
         def regularise(step: int):
-            n = p["means"].shape[0]
-            if knn["n"] != n:
-                m4 = torch.cat([p["means"], p["times"]], dim=1).detach()
-                knn["index"] = _space_time_neighbours(m4, extent, neighbours)
-                knn["n"] = n
             cov = covariance_4d(p["quats_left"], p["quats_right"], torch.exp(p["scales"]))
             vel = cov[:, :3, 3] / cov[:, 3, 3].clamp_min(1e-12)[:, None]
             return consistency_weight * consistency_loss(
@@ -438,6 +446,7 @@ class Gauss4D(Model4D):
             extent=extent,
             extra_loss=regularise,
             callback=callback,
+            on_densify=find_neighbours,
         )
         p["means"] = torch.cat([p["means"], p["times"]], dim=1)
         model.params = {k: p[k].detach() for k in PARAMS_4D}

@@ -721,21 +721,21 @@ class ScaffoldModel(Model4D):
         depths = torch.from_numpy(scene.depths)
         median_depth = float(np.median(scene.depths[np.isfinite(scene.depths)]))
         tindex = {float(t): k for k, t in enumerate(times)}
-        cache: dict[str, Any] = {"n": -1}
+        cache: dict[str, Any] = {}
         px_t = torch.from_numpy(pixels).float()
 
-        def attach() -> None:
+        def attach(step: int = -1) -> None:
+            """(Re-)attach every Gaussian: at the start and after each densification."""
             cache["ref"] = params["ref_time"].numpy().astype(np.int64)
             kind = params["group"].numpy().astype(np.int64)
             cache["attach"] = _attach(
                 scaffold.trans, cache["ref"], params["means"], node_group, kind
             )
             cache["skin"] = _skin_nodes(cache["attach"], scaffold.edges, skin_k)
-            cache["n"] = params["means"].shape[0]
+
+        attach()
 
         def render_view(i: int):
-            if cache["n"] != params["means"].shape[0]:
-                attach()
             ti = float(scene.times[i])
             gs = model._deform(params, cache["ref"], ti, cache["skin"])
             out = gs.render(scene.cameras[i], background=bg)
@@ -772,9 +772,8 @@ class ScaffoldModel(Model4D):
             extent=extent,
             extra_loss=extra,
             callback=callback,
+            on_densify=attach,
         )
-        if cache["n"] != params["means"].shape[0]:  # density control after the last render
-            attach()
         g = Gaussians(*(params[k].detach() for k in PARAM_NAMES))
         scaffold = MotionScaffold(
             scaffold.quats.detach(), scaffold.trans.detach(), scaffold.radius, scaffold.edges
