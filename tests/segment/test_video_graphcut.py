@@ -183,3 +183,42 @@ def test_graphcut_labels_on_ground_truth_flow():
     for k in range(4):
         values, counts = np.unique(labels[seq.masks == k], return_counts=True)
         assert counts.max() / counts.sum() > 0.9
+
+
+@pytest.fixture(scope="module")
+def demo_scene_flows(tmp_path_factory):
+    """The demo's scene (4 layers, 3 frames of 224 x 160) read back from its MP4, its flow."""
+    from motion4d.flow.video_flows import estimate_video_flows
+    from motion4d.io import VideoWriter
+    from motion4d.io.video import read_frames
+
+    seq = make_layered_sequence(height=160, width=224, num_frames=3, noise=0.005, rng=0)
+    path = tmp_path_factory.mktemp("demo") / "input.mp4"
+    with VideoWriter(path, fps=10) as writer:
+        for frame in seq.frames:
+            writer.write(frame)
+    frames = np.stack(list(read_frames(str(path))))
+    return frames, seq.masks, estimate_video_flows(frames, max_side=320)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="known fragility (issue 12): an object of the demo scene is split or lost by "
+    "k-means / merge_similar_layers at its threshold's edge",
+)
+def test_default_segmentation_is_stable_under_tiny_flow_perturbations(demo_scene_flows):
+    """0.01 px of noise on an estimated flow (float-order changes of the flow kernels move
+    it by that much) must not change the layers: neither lose nor split an object."""
+    from motion4d.segment.mask_metrics import evaluate_masks
+    from motion4d.segment.video import segment_video
+
+    frames, masks, flows = demo_scene_flows
+    ref = segment_video(frames, num_layers=4, flows=flows).labels
+    assert evaluate_masks(masks, ref).mean_iou >= 0.95
+    for seed in range(3):
+        noise = np.random.default_rng(seed).normal(0.0, 0.01, flows.shape)
+        labels = segment_video(frames, num_layers=4, flows=flows + noise).labels
+        assert len(np.unique(labels)) == 4
+        assert evaluate_masks(masks, labels).mean_iou >= 0.95
+        assert evaluate_masks(ref, labels).mean_iou >= 0.95
