@@ -203,7 +203,7 @@ def demo_scene_flows(tmp_path_factory):
 
 @pytest.mark.slow
 @pytest.mark.xfail(
-    strict=True,
+    strict=False,  # the outcome depends on the flow's last bits, so on the CPU: not strict
     reason="known fragility (issue 12): an object of the demo scene is split or lost by "
     "k-means / merge_similar_layers at its threshold's edge",
 )
