@@ -72,6 +72,19 @@ NSFF_DEFAULTS = {
 }
 
 
+def _surface(weights: Tensor, points: Tensor) -> Tensor:
+    """Expected point (R, 3) of `points` (R, S, 3) under rendering `weights` (R, S).
+
+    The last sample of a ray stands for everything beyond the far bound (its interval
+    is infinite, `motion4d.fields.rendering.sample_ray`), so it is left out: a ray
+    that leaves part of its weight there would otherwise put its surface point at a
+    mixture of the surface and the far bound, several times too deep, and shrink the
+    projected scene flow by the same factor.
+    """
+    w = weights[:, :-1]
+    return (w[..., None] * points[:, :-1]).sum(-2) / w.sum(-1, keepdim=True).clamp_min(1e-6)
+
+
 def _project(points: Tensor, K: Tensor, R: Tensor, t: Tensor) -> Tensor:
     """Pixel coordinates (N, 2) of world points (N, 3) in per-point cameras."""
     x = torch.einsum("nij,nj->ni", R, points) + t
@@ -88,10 +101,10 @@ class NSFF(FieldModel):
     def __init__(self, config, box, meta, *, seed: int = 0):
         super().__init__(config, box, meta, seed=seed)
         self.particles = np.zeros((0, 0, 3), np.float32)
-        last = self.dynamic_field.mlp[-1]
+        last = self.dynamic_field.extra_mlp[-1]
         with torch.no_grad():  # the scene flow starts at exactly zero
-            last.weight[4:10] = 0.0
-            last.bias[4:10] = 0.0
+            last.weight[0:6] = 0.0
+            last.bias[0:6] = 0.0
 
     def opt(self, key: str) -> Any:
         """An NSFF option (``FieldConfig.extra``) or its default."""
@@ -190,12 +203,16 @@ class NSFF(FieldModel):
         losses["disocclusion"] = self.opt("disocclusion") * (okf * (1 - W)).mean()
         fj_fw, fj_bw, _, _ = self.flows(qj["extra"])
         f_ji = torch.where(fwd[:, None, None], fj_bw, fj_fw)
-        live = (q["sigma_d"] > 0).float() * okf[:, None]
-        cyc = ((f_ij + f_ji).abs().sum(-1) * w_ij * live).sum() / live.sum().clamp_min(1)
+        # the scene-flow priors act where the dynamic branch renders a surface (its
+        # rendering weights, the far sample left out): uniform over all samples they
+        # are dominated by empty space and hold the flow of the moving objects at zero
+        live = w_d[:, :-1].detach() * okf[:, None]
+        norm = live.sum().clamp_min(1e-6)
+        cyc = ((f_ij + f_ji).abs().sum(-1)[:, :-1] * w_ij[:, :-1] * live).sum() / norm
         losses["cycle"] = self.opt("cycle") * cyc / self.box.radius
         # 2D flow guidance ([1]_ eq. 12): the dynamic branch's expected point, moved by f
-        acc = w_d.sum(-1, keepdim=True).clamp_min(1e-6)
-        x_j = (w_d[..., None] * (smp.points + f_ij)).sum(-2) / acc
+        acc = w_d[:, :-1].sum(-1)
+        x_j = _surface(w_d, smp.points + f_ij)
         uv = _project(x_j, self._cams["K"][j], self._cams["R"][j], self._cams["t"][j])
         target = batch["nsff_pixel"] + torch.where(
             fwd[:, None], batch["nsff_flow_fw"], batch["nsff_flow_bw"]
@@ -204,18 +221,12 @@ class NSFF(FieldModel):
         size = float(max(self.meta["width"], self.meta["height"]))
         # L1 pixel error, capped (points behind camera j)
         px = (uv - target).abs().sum(-1).clamp_max(0.25 * size)
-        ferr = (px * okf * (acc[:, 0] > 0.5).float()).mean()
+        ferr = (px * okf * (acc > 0.5).float()).mean()
         losses["flow2d"] = self.opt("flow2d") * decay * ferr
-        losses["flow_small"] = (
-            self.opt("flow_small")
-            * ((f_fw.abs() + f_bw.abs()).sum(-1) * live).mean()
-            / self.box.radius
-        )
-        losses["flow_smooth"] = (
-            self.opt("flow_smooth")
-            * (((f_fw + f_bw) ** 2).sum(-1) * live).mean()
-            / self.box.radius**2
-        )
+        small = ((f_fw.abs() + f_bw.abs()).sum(-1)[:, :-1] * live).sum() / norm
+        losses["flow_small"] = self.opt("flow_small") * small / self.box.radius
+        smooth = (((f_fw + f_bw) ** 2).sum(-1)[:, :-1] * live).sum() / norm
+        losses["flow_smooth"] = self.opt("flow_smooth") * smooth / self.box.radius**2
         return losses
 
     def finish(self, scene: Any, data: dict, num: int = 4096) -> None:
@@ -278,8 +289,7 @@ class NSFF(FieldModel):
                 f_fw, f_bw, _, _ = self.flows(q["extra"])
                 f = (f_fw if steps >= 0 else f_bw) * abs(steps)
                 w_d = composite(q["sigma_d"], smp.delta)[0]
-                x = (w_d[..., None] * (smp.points + f)).sum(-2)
-                cols.append(x / w_d.sum(-1).clamp_min(1e-6)[:, None])
+                cols.append(_surface(w_d, smp.points + f))
         x = torch.cat(cols).numpy().astype(np.float64)
         cam = x @ camera_to.R.T + camera_to.t
         uv = cam @ camera_to.K.T

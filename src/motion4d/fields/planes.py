@@ -141,17 +141,29 @@ class PlaneField(nn.Module):
         self.mlp = nn.Sequential(
             nn.Linear(self.grid.out_features, hidden),
             nn.ReLU(),
-            nn.Linear(hidden, 4 + extra),
+            nn.Linear(hidden, 4),
         )
         self.extra = int(extra)
+        # the extra outputs get their own hidden layer: read out of the colour / density
+        # decoder's hidden units they cannot follow what the planes' features do not
+        # separate (the scene flow of a small moving object stayed near zero)
+        self.extra_mlp = (
+            nn.Sequential(
+                nn.Linear(self.grid.out_features, hidden), nn.ReLU(), nn.Linear(hidden, extra)
+            )
+            if extra
+            else None
+        )
         self.density_bias = float(density_bias)
 
     def forward(self, coords: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """``(density (N,), rgb (N, 3), extra (N, extra))`` at `coords` (N, 3 or 4)."""
-        h = self.mlp(self.grid(coords))
+        feat = self.grid(coords)
+        h = self.mlp(feat)
         sigma = F.softplus(h[:, 0] + self.density_bias) * 10.0
         rgb = torch.sigmoid(h[:, 1:4])
-        return sigma, rgb, h[:, 4:]
+        extra = h.new_zeros(len(h), 0) if self.extra_mlp is None else self.extra_mlp(feat)
+        return sigma, rgb, extra
 
 
 def plane_tv(planes: Sequence[Tensor], *, space_only_rows: bool = False) -> Tensor:
