@@ -19,14 +19,19 @@ time only. Losses on top of those of ``kplanes``:
   weight ``W``, plus ``beta (1 - W)`` so the weights cannot all vanish;
 * cycle consistency ([1]_ eq. 10): ``f_{j->i}(x + f_{i->j}(x)) = -f_{i->j}(x)``,
   weighted by the disocclusion weight;
-* 2D flow guidance ([1]_ eq. 12): the dynamic branch's expected surface point moved
-  by the scene flow, projected into the camera of time ``j``, must land where the
+* 2D flow guidance ([1]_ eq. 12): the dynamic branch's expected surface point (its
+  rendering weights over the samples in front of the far bound) moved by the scene
+  flow, projected into the camera of time ``j``, must land where the
   optical flow of the training video (`motion4d.flow.estimate_flow`, same camera,
   neighbouring time) says: an L1 error in pixels (weight 0.02 as in [1]_'s code),
   decaying by 10 over the fit (a data-driven prior, as in [1]_);
 * depth guidance: the inverse-depth loss of ``kplanes`` on the scene's depth;
 * scene-flow priors ([1]_ eq. 13): small flow and temporal smoothness
-  (``f_fw + f_bw = 0`` for constant velocity).
+  (``f_fw + f_bw = 0`` for constant velocity); these and the cycle term are averaged
+  with the dynamic branch's rendering weights, i.e. on the surfaces it renders.
+
+The scene flow and disocclusion weights are decoded by their own hidden layer from the
+dynamic planes' features (`motion4d.fields.planes.PlaneField`'s ``extra`` head).
 
 Static / dynamic blending in the combined rendering is the additive density
 composition of `motion4d.fields._common.FieldModel` (as in D^2NeRF) rather than
@@ -272,7 +277,8 @@ class NSFF(FieldModel):
     def render_flow(self, camera: Camera, t: float, camera_to: Camera, t_to: float) -> np.ndarray:
         """The 2D flow (H, W, 2) from `camera` at `t` to `camera_to` at `t_to`.
 
-        Each pixel's expected surface point under the dynamic branch alone, moved by
+        Each pixel's expected surface point under the dynamic branch alone (the
+        samples in front of the far bound, whose interval is infinite), moved by
         the scene flow (forward or backward, scaled linearly by ``(t_to - t) / time
         step``), is projected into `camera_to`; the flow is that position minus the
         pixel centre (as the optical flow of [1]_'s code).

@@ -7,8 +7,8 @@ planes are multiplied element-wise (the Hadamard product of K-planes [1]_, which
 a plane switch a feature off) and the products of several resolutions are
 concatenated. The time planes start at 1, so a fresh field is static and time
 dependence is learnt only where the images need it ([1]_, section 3.1). A tiny MLP
-decodes the feature into a density and a colour, plus any extra outputs (scene flow
-and disocclusion weights for `motion4d.fields.nsff`).
+decodes the feature into a density and a colour, and a second one of the same size
+any extra outputs (scene flow and disocclusion weights for `motion4d.fields.nsff`).
 
 Regularisers of [1]_ (section 3.2): `plane_tv` (total variation of the space planes
 and the space axis of the space-time planes) and `time_smoothness` (squared second
@@ -110,7 +110,7 @@ class FeaturePlanes(nn.Module):
 
 
 class PlaneField(nn.Module):
-    """Feature planes plus a one-hidden-layer MLP: density, colour and `extra` outputs.
+    """Feature planes plus one-hidden-layer MLPs: density and colour, and `extra` outputs.
 
     Parameters
     ----------
