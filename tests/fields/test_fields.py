@@ -156,11 +156,11 @@ def test_nsff_rendered_flow_follows_a_known_scene_flow(tiny):
 
 def _set_constant_flow(model, shift, density_bias):
     """Dynamic branch of uniform raw density `density_bias`, scene flow +-`shift`."""
-    head, mlp = model.dynamic_field.extra_mlp[-1], model.dynamic_field.mlp[-1]
+    mlp = model.dynamic_field.mlp[-1]
     with torch.no_grad():
-        head.weight[0:6] = 0.0
-        head.bias[0:3] = torch.atanh(shift / model.box.radius)
-        head.bias[3:6] = -torch.atanh(shift / model.box.radius)
+        mlp.weight[4:10] = 0.0
+        mlp.bias[4:7] = torch.atanh(shift / model.box.radius)
+        mlp.bias[7:10] = -torch.atanh(shift / model.box.radius)
         mlp.weight[0] = 0.0
         mlp.bias[0] = density_bias
 

@@ -318,12 +318,7 @@ class FieldModel(Model4D):
         planes = list(self.static_field.grid.parameters()) + list(
             self.dynamic_field.grid.parameters()
         )
-        mlps = [
-            p
-            for f in (self.static_field, self.dynamic_field)
-            for name, p in f.named_parameters()
-            if not name.startswith("grid.")
-        ]
+        mlps = list(self.static_field.mlp.parameters()) + list(self.dynamic_field.mlp.parameters())
         return [{"params": planes, "lr": cfg.lr_planes}, {"params": mlps, "lr": cfg.lr_mlp}]
 
     def regularisers(self) -> Tensor:

@@ -27,11 +27,7 @@ time only. Losses on top of those of ``kplanes``:
   decaying by 10 over the fit (a data-driven prior, as in [1]_);
 * depth guidance: the inverse-depth loss of ``kplanes`` on the scene's depth;
 * scene-flow priors ([1]_ eq. 13): small flow and temporal smoothness
-  (``f_fw + f_bw = 0`` for constant velocity); these and the cycle term are averaged
-  with the dynamic branch's rendering weights, i.e. on the surfaces it renders.
-
-The scene flow and disocclusion weights are decoded by their own hidden layer from the
-dynamic planes' features (`motion4d.fields.planes.PlaneField`'s ``extra`` head).
+  (``f_fw + f_bw = 0`` for constant velocity).
 
 Static / dynamic blending in the combined rendering is the additive density
 composition of `motion4d.fields._common.FieldModel` (as in D^2NeRF) rather than
@@ -106,10 +102,10 @@ class NSFF(FieldModel):
     def __init__(self, config, box, meta, *, seed: int = 0):
         super().__init__(config, box, meta, seed=seed)
         self.particles = np.zeros((0, 0, 3), np.float32)
-        last = self.dynamic_field.extra_mlp[-1]
+        last = self.dynamic_field.mlp[-1]
         with torch.no_grad():  # the scene flow starts at exactly zero
-            last.weight[0:6] = 0.0
-            last.bias[0:6] = 0.0
+            last.weight[4:10] = 0.0
+            last.bias[4:10] = 0.0
 
     def opt(self, key: str) -> Any:
         """An NSFF option (``FieldConfig.extra``) or its default."""
@@ -208,15 +204,11 @@ class NSFF(FieldModel):
         losses["disocclusion"] = self.opt("disocclusion") * (okf * (1 - W)).mean()
         fj_fw, fj_bw, _, _ = self.flows(qj["extra"])
         f_ji = torch.where(fwd[:, None, None], fj_bw, fj_fw)
-        # the scene-flow priors act where the dynamic branch renders a surface (its
-        # rendering weights, the far sample left out): uniform over all samples they
-        # are dominated by empty space and hold the flow of the moving objects at zero
-        live = w_d[:, :-1].detach() * okf[:, None]
-        norm = live.sum().clamp_min(1e-6)
-        cyc = ((f_ij + f_ji).abs().sum(-1)[:, :-1] * w_ij[:, :-1] * live).sum() / norm
+        live = (q["sigma_d"] > 0).float() * okf[:, None]
+        cyc = ((f_ij + f_ji).abs().sum(-1) * w_ij * live).sum() / live.sum().clamp_min(1)
         losses["cycle"] = self.opt("cycle") * cyc / self.box.radius
         # 2D flow guidance ([1]_ eq. 12): the dynamic branch's expected point, moved by f
-        acc = w_d[:, :-1].sum(-1)
+        acc = w_d.sum(-1)
         x_j = _surface(w_d, smp.points + f_ij)
         uv = _project(x_j, self._cams["K"][j], self._cams["R"][j], self._cams["t"][j])
         target = batch["nsff_pixel"] + torch.where(
@@ -228,10 +220,16 @@ class NSFF(FieldModel):
         px = (uv - target).abs().sum(-1).clamp_max(0.25 * size)
         ferr = (px * okf * (acc > 0.5).float()).mean()
         losses["flow2d"] = self.opt("flow2d") * decay * ferr
-        small = ((f_fw.abs() + f_bw.abs()).sum(-1)[:, :-1] * live).sum() / norm
-        losses["flow_small"] = self.opt("flow_small") * small / self.box.radius
-        smooth = (((f_fw + f_bw) ** 2).sum(-1)[:, :-1] * live).sum() / norm
-        losses["flow_smooth"] = self.opt("flow_smooth") * smooth / self.box.radius**2
+        losses["flow_small"] = (
+            self.opt("flow_small")
+            * ((f_fw.abs() + f_bw.abs()).sum(-1) * live).mean()
+            / self.box.radius
+        )
+        losses["flow_smooth"] = (
+            self.opt("flow_smooth")
+            * (((f_fw + f_bw) ** 2).sum(-1) * live).mean()
+            / self.box.radius**2
+        )
         return losses
 
     def finish(self, scene: Any, data: dict, num: int = 4096) -> None:

@@ -7,8 +7,8 @@ planes are multiplied element-wise (the Hadamard product of K-planes [1]_, which
 a plane switch a feature off) and the products of several resolutions are
 concatenated. The time planes start at 1, so a fresh field is static and time
 dependence is learnt only where the images need it ([1]_, section 3.1). A tiny MLP
-decodes the feature into a density and a colour, and a second one of the same size
-any extra outputs (scene flow and disocclusion weights for `motion4d.fields.nsff`).
+decodes the feature into a density and a colour, plus any extra outputs (scene flow
+and disocclusion weights for `motion4d.fields.nsff`).
 
 Regularisers of [1]_ (section 3.2): `plane_tv` (total variation of the space planes
 and the space axis of the space-time planes) and `time_smoothness` (squared second
@@ -110,7 +110,7 @@ class FeaturePlanes(nn.Module):
 
 
 class PlaneField(nn.Module):
-    """Feature planes plus one-hidden-layer MLPs: density and colour, and `extra` outputs.
+    """Feature planes plus a one-hidden-layer MLP: density, colour and `extra` outputs.
 
     Parameters
     ----------
@@ -141,29 +141,17 @@ class PlaneField(nn.Module):
         self.mlp = nn.Sequential(
             nn.Linear(self.grid.out_features, hidden),
             nn.ReLU(),
-            nn.Linear(hidden, 4),
+            nn.Linear(hidden, 4 + extra),
         )
         self.extra = int(extra)
-        # the extra outputs get their own hidden layer: read out of the colour / density
-        # decoder's hidden units they cannot follow what the planes' features do not
-        # separate (the scene flow of a small moving object stayed near zero)
-        self.extra_mlp = (
-            nn.Sequential(
-                nn.Linear(self.grid.out_features, hidden), nn.ReLU(), nn.Linear(hidden, extra)
-            )
-            if extra
-            else None
-        )
         self.density_bias = float(density_bias)
 
     def forward(self, coords: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """``(density (N,), rgb (N, 3), extra (N, extra))`` at `coords` (N, 3 or 4)."""
-        feat = self.grid(coords)
-        h = self.mlp(feat)
+        h = self.mlp(self.grid(coords))
         sigma = F.softplus(h[:, 0] + self.density_bias) * 10.0
         rgb = torch.sigmoid(h[:, 1:4])
-        extra = h.new_zeros(len(h), 0) if self.extra_mlp is None else self.extra_mlp(feat)
-        return sigma, rgb, extra
+        return sigma, rgb, h[:, 4:]
 
 
 def plane_tv(planes: Sequence[Tensor], *, space_only_rows: bool = False) -> Tensor:
