@@ -15,7 +15,6 @@ from motion4d.fields import (  # noqa: E402
     camera_rays,
     composite,
     plane_tv,
-    temporal_importance,
     time_smoothness,
 )
 from motion4d.fourd import MODELS, load_model  # noqa: E402
@@ -131,7 +130,13 @@ def test_nsff_rendered_flow_follows_a_known_scene_flow(tiny):
     sc, data = tiny
     model = NSFF.fit(data, iters=2, seed=0, extra={"flow_method": "horn-schunck"}, **TINY)
     shift = torch.tensor([0.3, -0.2, 0.1])
-    _set_constant_flow(model, shift, 5.0)  # dense dynamic content: it sits at the near plane
+    mlp = model.dynamic_field.mlp[-1]
+    with torch.no_grad():
+        mlp.weight[4:10] = 0.0
+        mlp.bias[4:7] = torch.atanh(shift / model.box.radius)
+        mlp.bias[7:10] = -torch.atanh(shift / model.box.radius)
+        mlp.weight[0] = 0.0
+        mlp.bias[0] = 5.0  # dense dynamic content everywhere: it sits at the near plane
     model.static_field.mlp[-1].bias.data[0] = -30.0
     cam = data.cameras[0]
     flow = model.render_flow(cam, 0.0, cam, 0.5)
@@ -152,58 +157,6 @@ def test_nsff_rendered_flow_follows_a_known_scene_flow(tiny):
     assert np.median(cos) > 0.99
     back = model.render_flow(cam, 0.5, cam, 0.0)
     assert np.median((back.reshape(-1, 2)[ok] * got[ok]).sum(1)) < 0  # backward flow opposes
-
-
-def _set_constant_flow(model, shift, density_bias):
-    """Dynamic branch of uniform raw density `density_bias`, scene flow +-`shift`."""
-    mlp = model.dynamic_field.mlp[-1]
-    with torch.no_grad():
-        mlp.weight[4:10] = 0.0
-        mlp.bias[4:7] = torch.atanh(shift / model.box.radius)
-        mlp.bias[7:10] = -torch.atanh(shift / model.box.radius)
-        mlp.weight[0] = 0.0
-        mlp.bias[0] = density_bias
-
-
-def test_nsff_rendered_flow_of_a_translucent_dynamic_branch(tiny):
-    """A dynamic branch that leaves part of each ray's weight to the last sample (the
-    far bound, an infinite interval): the rendered flow of a constant translation is
-    the projection of the translated expected point of the samples in front of it
-    (with the far sample in the mean the point sat several times too deep and the flow
-    of the moving content shrank by that factor)."""
-    sc, data = tiny
-    model = NSFF.fit(data, iters=2, seed=0, extra={"flow_method": "horn-schunck"}, **TINY)
-    shift = torch.tensor([0.3, -0.2, 0.1])
-    _set_constant_flow(model, shift, -2.5)
-    model.static_field.mlp[-1].bias.data[0] = -30.0
-    cam = data.cameras[0]
-    o, d = camera_rays(cam)
-    with torch.no_grad():
-        r = model.render_rays(o, d, 0.0)
-    w, t = r["weights"], r["samples"].t
-    assert float(w[:, -1].mean()) > 0.2  # the far sample holds a good part of the weight
-    depth = (w[:, :-1] * t[:, :-1]).sum(-1) / w[:, :-1].sum(-1)
-    got = model.render_flow(cam, 0.0, cam, 0.5).reshape(-1, 2)
-    # 0.5 is one time step of the 3 training times: the whole translation
-    x = (o + d * depth[:, None] + shift).numpy().astype(np.float64)
-    uv = (x @ cam.R.T + cam.t) @ cam.K.T
-    ys, xs = np.mgrid[0 : cam.height, 0 : cam.width]
-    want = uv[:, :2] / uv[:, 2:] - np.stack([xs.ravel() + 0.5, ys.ravel() + 0.5], 1)
-    err = np.linalg.norm(got - want, axis=1) / np.linalg.norm(want, axis=1).clip(1e-6)
-    assert np.median(err) < 0.02
-
-
-def test_temporal_importance():
-    """Pixels that change over time in a camera weigh their largest colour change;
-    static pixels, and the images of a camera seen once, weigh the floor."""
-    imgs = np.zeros((3, 4, 5, 3), np.float32)
-    imgs[1, 1, 2] = 0.6  # camera 0 at its second time: one pixel changes
-    imgs[2] = 0.9  # camera 1, a single image
-    w = temporal_importance(imgs, np.array([0, 0, 1]), 0.1).reshape(3, 4, 5)
-    assert w[0, 1, 2] == pytest.approx(0.6) and w[1, 1, 2] == pytest.approx(0.6)
-    w[0, 1, 2] = w[1, 1, 2] = 0.1
-    np.testing.assert_allclose(w, 0.1)
-    np.testing.assert_allclose(temporal_importance(imgs, np.full(3, -1), 0.3), 0.3)
 
 
 @pytest.fixture(scope="module")

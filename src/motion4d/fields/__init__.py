@@ -4,7 +4,7 @@ Needs torch (the ``[4d]`` extra). Importing registers the ``kplanes`` and ``nsff
 models in `motion4d.fourd.model.MODELS`.
 """
 
-from motion4d.fields._common import FieldConfig, FieldModel, scene_box, temporal_importance
+from motion4d.fields._common import FieldConfig, FieldModel, scene_box
 from motion4d.fields.kplanes import KPlanes
 from motion4d.fields.nsff import NSFF
 from motion4d.fields.planes import FeaturePlanes, PlaneField, plane_tv, time_smoothness
@@ -32,6 +32,5 @@ __all__ = [
     "plane_tv",
     "sample_ray",
     "scene_box",
-    "temporal_importance",
     "time_smoothness",
 ]

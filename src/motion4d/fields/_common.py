@@ -43,9 +43,6 @@ class FieldConfig:
     background colour when there is no depth); ``static`` the L1 opacity of the
     dynamic branch (the static branch must explain what does not move); ``tv`` plane
     total variation; ``time_smooth`` second differences along time.
-
-    Ray sampling: ``ist_floor`` is the floor of the temporal-difference importance of
-    `temporal_importance` (1 draws every training ray alike).
     """
 
     resolutions: tuple[int, ...] = (32, 64, 128)
@@ -66,7 +63,6 @@ class FieldConfig:
     occ_resolution: int = 64
     occ_every: int = 100
     occ_warmup: int = 200
-    ist_floor: float = 0.1
     extra: dict = field(default_factory=dict)
 
 
@@ -87,33 +83,6 @@ def scene_box(scene: Any) -> SceneBox:
         pts = common_view_points(cams, imgs, 256, rng=0)[0]
         target = np.median(pts, axis=0) if len(pts) else centres.mean(0)
     return SceneBox.from_cameras(cams, np.asarray(target, dtype=np.float64))
-
-
-def temporal_importance(images: np.ndarray, views: np.ndarray, floor: float) -> np.ndarray:
-    """Sampling weight of every training ray (F * H * W,): DyNeRF's IST [3]_.
-
-    The weight of a pixel is the largest absolute colour difference (mean over the
-    channels) to the same pixel of the other images of its camera (same `views`
-    entry, >= 0), at least `floor`: rays that see something move are drawn up to
-    ``1 / floor`` times as often as static ones (the importance sampling by temporal
-    difference of [3]_, with the floor 0.1 of K-planes' implementation of it). An
-    image whose camera has no other image (or is unknown, -1) gets `floor` everywhere.
-
-    References
-    ----------
-    .. [3] T. Li et al., "Neural 3D Video Synthesis from Multi-view Video", CVPR 2022,
-       section 3.3.
-    """
-    imgs = np.asarray(images, dtype=np.float32)
-    out = np.zeros(imgs.shape[:3], np.float32)
-    for v in np.unique(views[views >= 0]):
-        idx = np.flatnonzero(views == v)
-        for i in idx:
-            for k in idx:
-                if k != i:
-                    diff = np.abs(imgs[i] - imgs[k]).mean(-1)
-                    np.maximum(out[i], diff, out=out[i])
-    return np.maximum(out, floor).reshape(-1)
 
 
 class FieldModel(Model4D):
@@ -429,8 +398,6 @@ class FieldModel(Model4D):
             pts = data["origins"] + data["dirs"] * data["depth"][:, None]
             model.occupancy.restrict(box.contract(pts[torch.isfinite(data["depth"])]))
         model.prepare(scene, data)
-        views = scene.views if scene.views is not None else np.full(len(scene.images), -1)
-        ray_weight = torch.as_tensor(temporal_importance(scene.images, views, cfg.ist_floor))
         opt = torch.optim.Adam(model.parameters(), eps=1e-15)
         warm = max(1, min(100, iters // 10))
         sched = torch.optim.lr_scheduler.LambdaLR(
@@ -439,11 +406,12 @@ class FieldModel(Model4D):
                 min(1.0, (s + 1) / warm) * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * s / iters)))
             ),
         )
+        n_rays = len(data["rgb"])
         times = scene.unique_times
         for step in range(iters):
             if step >= cfg.occ_warmup and step % cfg.occ_every == 0:
                 model.refresh_occupancy(times)
-            sel = torch.multinomial(ray_weight, cfg.rays, replacement=True)
+            sel = torch.randint(0, n_rays, (cfg.rays,))
             batch = {k: None if v is None else v[sel] for k, v in data.items()}
             batch["index"] = sel
             out = model.render_rays(batch["origins"], batch["dirs"], batch["time"], jitter=True)

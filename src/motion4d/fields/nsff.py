@@ -19,9 +19,8 @@ time only. Losses on top of those of ``kplanes``:
   weight ``W``, plus ``beta (1 - W)`` so the weights cannot all vanish;
 * cycle consistency ([1]_ eq. 10): ``f_{j->i}(x + f_{i->j}(x)) = -f_{i->j}(x)``,
   weighted by the disocclusion weight;
-* 2D flow guidance ([1]_ eq. 12): the dynamic branch's expected surface point (its
-  rendering weights over the samples in front of the far bound) moved by the scene
-  flow, projected into the camera of time ``j``, must land where the
+* 2D flow guidance ([1]_ eq. 12): the dynamic branch's expected surface point moved
+  by the scene flow, projected into the camera of time ``j``, must land where the
   optical flow of the training video (`motion4d.flow.estimate_flow`, same camera,
   neighbouring time) says: an L1 error in pixels (weight 0.02 as in [1]_'s code),
   decaying by 10 over the fit (a data-driven prior, as in [1]_);
@@ -71,19 +70,6 @@ NSFF_DEFAULTS = {
     "flow_smooth": 0.01,
     "flow_method": "fast",
 }
-
-
-def _surface(weights: Tensor, points: Tensor) -> Tensor:
-    """Expected point (R, 3) of `points` (R, S, 3) under rendering `weights` (R, S).
-
-    The last sample of a ray stands for everything beyond the far bound (its interval
-    is infinite, `motion4d.fields.rendering.sample_ray`), so it is left out: a ray
-    that leaves part of its weight there would otherwise put its surface point at a
-    mixture of the surface and the far bound, several times too deep, and shrink the
-    projected scene flow by the same factor.
-    """
-    w = weights[:, :-1]
-    return (w[..., None] * points[:, :-1]).sum(-2) / w.sum(-1, keepdim=True).clamp_min(1e-6)
 
 
 def _project(points: Tensor, K: Tensor, R: Tensor, t: Tensor) -> Tensor:
@@ -208,8 +194,8 @@ class NSFF(FieldModel):
         cyc = ((f_ij + f_ji).abs().sum(-1) * w_ij * live).sum() / live.sum().clamp_min(1)
         losses["cycle"] = self.opt("cycle") * cyc / self.box.radius
         # 2D flow guidance ([1]_ eq. 12): the dynamic branch's expected point, moved by f
-        acc = w_d.sum(-1)
-        x_j = _surface(w_d, smp.points + f_ij)
+        acc = w_d.sum(-1, keepdim=True).clamp_min(1e-6)
+        x_j = (w_d[..., None] * (smp.points + f_ij)).sum(-2) / acc
         uv = _project(x_j, self._cams["K"][j], self._cams["R"][j], self._cams["t"][j])
         target = batch["nsff_pixel"] + torch.where(
             fwd[:, None], batch["nsff_flow_fw"], batch["nsff_flow_bw"]
@@ -218,7 +204,7 @@ class NSFF(FieldModel):
         size = float(max(self.meta["width"], self.meta["height"]))
         # L1 pixel error, capped (points behind camera j)
         px = (uv - target).abs().sum(-1).clamp_max(0.25 * size)
-        ferr = (px * okf * (acc > 0.5).float()).mean()
+        ferr = (px * okf * (acc[:, 0] > 0.5).float()).mean()
         losses["flow2d"] = self.opt("flow2d") * decay * ferr
         losses["flow_small"] = (
             self.opt("flow_small")
@@ -275,8 +261,7 @@ class NSFF(FieldModel):
     def render_flow(self, camera: Camera, t: float, camera_to: Camera, t_to: float) -> np.ndarray:
         """The 2D flow (H, W, 2) from `camera` at `t` to `camera_to` at `t_to`.
 
-        Each pixel's expected surface point under the dynamic branch alone (the
-        samples in front of the far bound, whose interval is infinite), moved by
+        Each pixel's expected surface point under the dynamic branch alone, moved by
         the scene flow (forward or backward, scaled linearly by ``(t_to - t) / time
         step``), is projected into `camera_to`; the flow is that position minus the
         pixel centre (as the optical flow of [1]_'s code).
@@ -293,7 +278,8 @@ class NSFF(FieldModel):
                 f_fw, f_bw, _, _ = self.flows(q["extra"])
                 f = (f_fw if steps >= 0 else f_bw) * abs(steps)
                 w_d = composite(q["sigma_d"], smp.delta)[0]
-                cols.append(_surface(w_d, smp.points + f))
+                x = (w_d[..., None] * (smp.points + f)).sum(-2)
+                cols.append(x / w_d.sum(-1).clamp_min(1e-6)[:, None])
         x = torch.cat(cols).numpy().astype(np.float64)
         cam = x @ camera_to.R.T + camera_to.t
         uv = cam @ camera_to.K.T
