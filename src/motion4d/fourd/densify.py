@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from torch import Tensor
@@ -224,7 +225,6 @@ class DensifyStrategy:
             indexed by Gaussian (a model's attachment, neighbour lists) is stale.
         """
         renders = step_renders(out)
-        changed = False
         for o in renders:
             if step >= self.stop or o.projected.means2d.grad is None:
                 continue
@@ -237,21 +237,41 @@ class DensifyStrategy:
                 z = o.projected.depths.detach().float()[vis]
                 seen = state["depth"][vis]
                 state["depth"][vis] = torch.where(seen > 0, torch.minimum(seen, z), z)
-        if self.refines_at(step):
-            clone, split = self.select(params, state, scene_extent, step)
-            drop = self.prune_mask(params, state, scene_extent, step)
-            # children of a split inherit the parent's statistics: prune decisions first
-            keep_old = ~drop
-            clone &= keep_old
-            split &= keep_old
-            densify_ops.prune(params, optimizer, keep_old)
-            idx = keep_old.nonzero()[:, 0]
-            densify_ops.grow(
-                params, optimizer, clone[idx], split[idx], split_factor=self.split_factor
-            )
-            fresh = self.initialize_state(params["means"].shape[0])
-            state.update(fresh)
-            changed = bool(drop.any() or clone.any() or split.any())
+        changed = self.refine(params, optimizer, state, scene_extent, step)
         if self.resets_at(step):
             densify_ops.reset_opacity(params, optimizer, 0.01)
         return changed
+
+    def refine(
+        self,
+        params: dict[str, Tensor],
+        optimizer: torch.optim.Optimizer,
+        state: dict[str, Tensor],
+        scene_extent: float,
+        step: int,
+        **grow_options: Any,
+    ) -> bool:
+        """On a refinement step: prune, then clone and split; the statistics restart.
+
+        `grow_options` go to `densify_ops.grow` beside ``split_factor``. Returns True when
+        the set changed (the value `step_post_backward` returns).
+        """
+        if not self.refines_at(step):
+            return False
+        clone, split = self.select(params, state, scene_extent, step)
+        # children of a split inherit the parent's statistics: prune decisions first
+        keep = ~self.prune_mask(params, state, scene_extent, step)
+        clone &= keep
+        split &= keep
+        densify_ops.prune(params, optimizer, keep)
+        idx = keep.nonzero()[:, 0]
+        densify_ops.grow(
+            params,
+            optimizer,
+            clone[idx],
+            split[idx],
+            split_factor=self.split_factor,
+            **grow_options,
+        )
+        state.update(self.initialize_state(params["means"].shape[0]))
+        return bool((~keep).any() or clone.any() or split.any())

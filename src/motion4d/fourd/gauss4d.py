@@ -136,28 +136,18 @@ class SpaceTimeDensify(DensifyStrategy):
         Returns True when the set changed (as `DensifyStrategy.step_post_backward`).
         """
         renders = step_renders(out)
-        changed = False
         for o in renders:
             if step < self.stop and o.projected.means2d.grad is not None:
                 self.accumulate_gradients(state, o, len(renders))
-        if self.refines_at(step):
-            clone, split = self.select(params, state, scene_extent, step)
-            keep = ~self.prune_mask(params, state, scene_extent, step)
-            clone &= keep
-            split &= keep
-            densify_ops.prune(params, optimizer, keep)
-            idx = keep.nonzero()[:, 0]
-            densify_ops.grow(
-                params,
-                optimizer,
-                clone[idx],
-                split[idx],
-                split_factor=self.split_factor,
-                rotation=_rotations_4d,
-                extra_means="times" if "times" in params else None,
-            )
-            state.update(self.initialize_state(params["means"].shape[0]))
-            changed = bool((~keep).any() or clone.any() or split.any())
+        changed = self.refine(
+            params,
+            optimizer,
+            state,
+            scene_extent,
+            step,
+            rotation=_rotations_4d,
+            extra_means="times" if "times" in params else None,
+        )
         if self.resets_at(step):
             densify_ops.reset_opacity(params, optimizer, 0.01)
         return changed
